@@ -13,12 +13,20 @@ process:
 * latency from a length command (1 nm step every 100 ms) to the arrival of the
   first ``force`` that reflects it (a jump of more than 1e3 N m^-2).
 
-It does so at 1 kHz and then at increasing rates up to the highest one that is
-sustained (achieved >= 95 % of requested and no skipped steps). ``--flood HZ``
-adds a separate process that floods ``length_cmd`` at about HZ messages/s.
+The probe subscribes ``force`` only, except in the row marked "all subscribed", which
+also subscribes ``bound_fraction``, ``slack`` and ``hs_length`` (each subscribed topic
+costs the node a DDS delivery per tick; unsubscribed ones are skipped).
+
+First, at 1 kHz, every ``tick_source`` x ``executor`` pair, with the CPU ratio of each to
+the baseline run in the same benchmark: an rclpy timer on the SingleThreadedExecutor
+(the tick source before the node's own tick thread). Then, with the chosen pair, at
+increasing rates up to the highest one that is sustained (achieved >= 95 % of requested
+and no skipped steps). ``--flood HZ`` adds a separate process that floods
+``length_cmd`` at about HZ messages/s.
 
 Usage: ``source scripts/env.sh; python benchmarks/bench_node.py [--window 3]
-[--rates 1000,2000,...] [--flood 20000]``
+[--rates 1000,2000,...] [--tick-source auto] [--executor single_threaded]
+[--no-compare] [--flood 20000]``
 """
 
 from __future__ import annotations
@@ -37,7 +45,7 @@ import time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
-from std_msgs.msg import Float64
+from std_msgs.msg import Bool, Float64
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 FLOOD = """
@@ -73,13 +81,14 @@ def pct(data: list[float], q: float) -> float:
 
 
 def run(rate: float, window: float, flood: float, exe: str,
-        executor: str = "single_threaded") -> dict:
+        executor: str = "single_threaded", tick_source: str = "auto",
+        subscribe_all: bool = False) -> dict:
     """One measurement at tick rate ``rate`` Hz; returns the figures."""
     dt = 1.0 / rate
     node_proc = subprocess.Popen(
         [exe, "--ros-args", "-p", f"publish_rate_hz:={rate}", "-p", f"dt_s:={dt!r}",
          "-p", "initial_activation:=1.0", "-p", "qos_depth:=100",
-         "-p", f"executor:={executor}"],
+         "-p", f"executor:={executor}", "-p", f"tick_source:={tick_source}"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -93,6 +102,10 @@ def run(rate: float, window: float, flood: float, exe: str,
             arrivals.append((t, msg.data))
 
     node.create_subscription(Float64, "force", on_force, QoSProfile(depth=100))
+    if subscribe_all:  # the other outputs too (received and dropped)
+        node.create_subscription(Float64, "bound_fraction", lambda m: None, QoSProfile(depth=100))
+        node.create_subscription(Float64, "hs_length", lambda m: None, QoSProfile(depth=100))
+        node.create_subscription(Bool, "slack", lambda m: None, QoSProfile(depth=100))
     pub = node.create_publisher(Float64, "length_cmd", QoSProfile(depth=10))
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
@@ -150,6 +163,7 @@ def run(rate: float, window: float, flood: float, exe: str,
             prev = v
     m = re.search(r"skipped_steps=(\d+).*tick_interval_us_p99=([\d.]+)", err)
     return {
+        "config": f"{tick_source}/{executor}" + (" (all subscribed)" if subscribe_all else ""),
         "rate": rate, "achieved": len([t for t in times if t >= w0 * 1e9]) / (w1 - w0),
         "jit_med": pct(jitter, 0.5), "jit_p99": pct(jitter, 0.99),
         "node_int_p99": float(m.group(2)) if m else float("nan"),
@@ -161,7 +175,7 @@ def run(rate: float, window: float, flood: float, exe: str,
 
 
 def show(r: dict) -> None:
-    print(f"{r['rate']:8.0f} Hz  achieved {r['achieved']:8.1f} Hz  jitter med "
+    print(f"{r['config']:>22} {r['rate']:6.0f} Hz  achieved {r['achieved']:8.1f} Hz  jitter med "
           f"{r['jit_med']:7.1f} us p99 {r['jit_p99']:8.1f} us (node-side interval p99 "
           f"{r['node_int_p99']:.0f} us)  CPU {r['cpu']:5.1f} %  cmd->force latency med "
           f"{r['lat_med']:7.1f} us max-ish(p99) {r['lat_p99']:8.1f} us "
@@ -174,7 +188,13 @@ def main() -> int:
     ap.add_argument("--rates", default="1000,2000,3000,4000,5000,7000,10000",
                     help="tick rates to try after 1 kHz, Hz")
     ap.add_argument("--executor", default="single_threaded",
-                    help="muscle_node's executor parameter: single_threaded | events")
+                    help="muscle_node's executor parameter for the rate sweep: "
+                         "single_threaded | events")
+    ap.add_argument("--tick-source", default="auto",
+                    help="muscle_node's tick_source parameter for the rate sweep: "
+                         "auto | thread | timer")
+    ap.add_argument("--no-compare", action="store_true",
+                    help="skip the 1 kHz comparison of tick sources and executors")
     ap.add_argument("--flood", type=float, default=0.0,
                     help="also flood length_cmd at this many messages/s")
     a = ap.parse_args()
@@ -183,9 +203,24 @@ def main() -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"muscle_node benchmark: {exe}, {os.cpu_count()} CPUs, window {a.window} s"
           + (f", flood {a.flood:.0f} msg/s" if a.flood else ""))
+    if not a.no_compare:
+        # 1 kHz, every tick source x executor; ratios against the rclpy-timer baseline
+        print("1 kHz by tick_source/executor (baseline: timer/single_threaded):")
+        rows = [run(1000.0, a.window, a.flood, exe, ex, src, every)
+                for src, ex, every in (("timer", "single_threaded", False),
+                                       ("timer", "events", False),
+                                       ("thread", "single_threaded", False),
+                                       ("thread", "events", False),
+                                       ("thread", "single_threaded", True))]
+        for r in rows:
+            show(r)
+        base = rows[0]["cpu"]
+        print("CPU ratio to baseline: " + ", ".join(
+            f"{r['config']} {r['cpu'] / base:.2f}" for r in rows))
+        print(f"rate sweep with tick_source {a.tick_source}, executor {a.executor}:")
     best = None
     for rate in [float(x) for x in a.rates.split(",")]:
-        r = run(rate, a.window, a.flood, exe, a.executor)
+        r = run(rate, a.window, a.flood, exe, a.executor, a.tick_source)
         show(r)
         if r["achieved"] >= 0.95 * rate and r["skipped"] == 0:
             best = r

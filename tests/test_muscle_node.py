@@ -422,11 +422,14 @@ def _make_node(context, **overrides):
 
 
 @pytest.mark.ros
-def test_in_process_wall_clock_steps_match_elapsed_time_and_params(ros_context,
-                                                                   spinner) -> None:
+@pytest.mark.parametrize("tick_source", ["thread", "timer"])
+def test_in_process_wall_clock_steps_match_elapsed_time_and_params(ros_context, spinner,
+                                                                   tick_source) -> None:
     from rclpy.parameter import Parameter
 
-    node = _make_node(ros_context, dt_s=0.0005, publish_rate_hz=500.0)
+    node = _make_node(ros_context, dt_s=0.0005, publish_rate_hz=500.0,
+                      tick_source=tick_source)
+    assert node.tick_source == tick_source
     rec = ListRecorder()
     node.add_recorder(rec)
     spinner.add(node)
@@ -451,10 +454,12 @@ def test_in_process_wall_clock_steps_match_elapsed_time_and_params(ros_context,
     assert node.set_parameters([Parameter("publish_rate_hz", value=1000.0)])[0].successful
     assert node._timer.timer_period_ns == 1_000_000
     time.sleep(0.4)
-    # a late tick: block the executor for 50 ms; the next tick catches up
-    block = threading.Event()
-    node.create_timer(0.2, lambda: block.is_set() or (block.set(), time.sleep(0.05)))
-    time.sleep(0.5)
+    # a late tick: hold the node's lock (taken by every tick) for 50 ms; the next tick
+    # catches up
+    time.sleep(0.2)
+    with node._lock:
+        time.sleep(0.05)
+    time.sleep(0.3)
     ticks = list(rec.ticks)
     assert ticks[0].reset_flag == 1 and all(r.reset_flag == 0 for r in ticks[1:])
     idx = 0
@@ -538,9 +543,11 @@ def test_bad_startup_parameters_exit_with_a_reason(ros_domain) -> None:
 
 def test_executable_with_the_events_executor_steps_commands_and_stops(ros_context,
                                                                        spinner) -> None:
-    """executor:=events (rclpy's EventsExecutor, the low-CPU choice): the node ticks on
-    the wall clock, follows commands and stops cleanly on SIGINT; refused with sim time."""
-    proc = start_node("-p", "executor:=events", "-p", "initial_activation:=1.0")
+    """executor:=events (rclpy's EventsExecutor) with tick_source:=timer (an rclpy timer
+    instead of the tick thread): the node ticks on the wall clock, follows commands and
+    stops cleanly on SIGINT; events, and the tick thread, are refused with sim time."""
+    proc = start_node("-p", "executor:=events", "-p", "tick_source:=timer",
+                      "-p", "initial_activation:=1.0")
     try:
         probe = Probe(ros_context)
         spinner.add(probe.node)
@@ -558,3 +565,6 @@ def test_executable_with_the_events_executor_steps_commands_and_stops(ros_contex
     r = subprocess.run([exe, "--ros-args", "-p", "executor:=events", "-p", "use_sim_time:=true"],
                        capture_output=True, text=True, timeout=20)
     assert r.returncode == 2 and "wall clock only" in r.stderr
+    r = subprocess.run([exe, "--ros-args", "-p", "tick_source:=thread", "-p",
+                        "use_sim_time:=true"], capture_output=True, text=True, timeout=20)
+    assert r.returncode == 2 and "wall clock only" in r.stderr and "tick_source" in r.stderr

@@ -16,10 +16,14 @@ nm). Other modes replace ``activation`` by ``calcium`` (mol/L) and ``length_cmd`
 (:mod:`xbridge_ros.node_recording`). All topic names are relative, so a namespace or
 remapping places many muscles in one graph. See docs/muscle_node.md.
 
-Timing: a timer at ``publish_rate_hz`` (on the node clock: wall time, or
-``/clock`` under ``use_sim_time``) runs the model steps that are due (see
-:mod:`xbridge_ros.scheduler`), all with the commands held at the start of the tick,
-and then publishes the outputs of the last step once.
+Timing: a tick at ``publish_rate_hz`` runs the model steps that are due on the node
+clock (wall time, or ``/clock`` under ``use_sim_time``; see :mod:`xbridge_ros.scheduler`),
+all with the commands held at the start of the tick, and then publishes the outputs of
+the last step once. The tick comes from a thread of the node's own on the wall clock
+(``tick_source`` auto/thread, :class:`~xbridge_ros.ticker.WallTicker`; it starts when the
+node is first spun) or from an rclpy timer (``tick_source`` timer, and always under
+``use_sim_time``, where ticks follow ``/clock``). Every callback that touches the model,
+the commands or the recorders holds one lock, so ticks and commands never interleave.
 
 Command holding (the sentence of the docs): every model step of a tick uses the
 commands (activation or calcium, length, MTU length or force, gammas) of the latest
@@ -33,10 +37,13 @@ published output, each with the node clock time in ns, and are closed on shutdow
 
 from __future__ import annotations
 
+import functools
 import math
 import statistics
 import sys
+import threading
 import time
+import traceback
 from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
@@ -86,10 +93,13 @@ from .scheduler import (
     ThrottledReporter,
     TickRecord,
 )
+from .ticker import WallTicker
 
 NODE_NAME = "muscle"
 #: Values of the ``executor`` parameter.
 EXECUTORS = ("single_threaded", "events")
+#: Values of the ``tick_source`` parameter.
+TICK_SOURCES = ("auto", "thread", "timer")
 #: Minimum time between two warnings of the same kind, s.
 WARN_INTERVAL_S = 1.0
 _RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE,
@@ -169,6 +179,11 @@ PARAMETERS: dict[str, tuple[Any, str, list | None, bool, str]] = {
                  "single_threaded (SingleThreadedExecutor) or events (rclpy's experimental "
                  "EventsExecutor: about a third of the CPU per tick; wall clock only, "
                  "refused under use_sim_time)", None, True, " | ".join(EXECUTORS)),
+    "tick_source": ("auto", "what drives the ticks: thread (a thread of the node's own "
+                    "sleeping to each wall-clock deadline: the least CPU), timer (an rclpy "
+                    "timer on the node clock) or auto (thread on the wall clock, timer "
+                    "under use_sim_time); thread is refused under use_sim_time", None,
+                    True, " | ".join(TICK_SOURCES)),
     # ---- modes (docs/muscle_node.md "Modes")
     "mode": ("length", "what the length-side command is: length = half-sarcomere length "
              "(length_cmd, nm); mtu = muscle-tendon length (mtu_length_cmd, m) through a "
@@ -322,6 +337,20 @@ class MuscleNode(Node):
                                    "only; use single_threaded with use_sim_time")
         #: The ``executor`` parameter (read by :func:`main`).
         self.executor_kind = str(v["executor"])
+        if v["tick_source"] not in TICK_SOURCES:
+            raise NodeStartupError(f"parameter tick_source={v['tick_source']!r} must be one "
+                                   f"of {', '.join(TICK_SOURCES)}")
+        if v["tick_source"] == "thread" and self._use_sim_time():
+            raise NodeStartupError("parameter tick_source='thread' ticks on the wall clock "
+                                   "only; use timer (or auto) with use_sim_time")
+        #: What drives the ticks: "thread" (WallTicker) or "timer" (rclpy timer).
+        self.tick_source = ("timer" if v["tick_source"] == "timer" or self._use_sim_time()
+                            else "thread")
+        #: Held by every callback that touches the model, commands or recorders (the
+        #: tick thread and the executor's callbacks run concurrently).
+        self._lock = threading.RLock()
+        #: The exception that stopped the tick thread, or None.
+        self.tick_error: BaseException | None = None
         self._mode, self._act_input = v["mode"], v["activation_input"]
         self._spindle = bool(v["spindle_enabled"])
         if self._mode not in MODES:
@@ -381,11 +410,26 @@ class MuscleNode(Node):
         for topic in cmd_topics:
             self._warn_cmd[topic] = ThrottledReporter(WARN_INTERVAL_S, log.warning)
             self.create_subscription(Float64, topic, self._command_callback(topic), qos)
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
         self._clock = self.get_clock()
-        self._timer = self.create_timer(1.0 / float(v["publish_rate_hz"]), self._on_timer)
+        if self.tick_source == "thread":
+            # the node's wall clock (ROS_TIME without sim time = the system clock,
+            # CLOCK_REALTIME) read without rclpy's Time object: the cheaper tick
+            self._now_ns = time.time_ns
+        else:
+            self._now_ns = lambda: self._clock.now().nanoseconds
+        period_ns = int(round(1e9 / float(v["publish_rate_hz"])))
+        self._start_timer = None
+        if self.tick_source == "thread":
+            self._timer = WallTicker(period_ns, self._on_timer, self._lock,
+                                     on_error=self._on_tick_error,
+                                     name=f"{self.get_name()}_tick")
+            # the thread starts when an executor first spins the node (like a timer)
+            self._start_timer = self.create_timer(0.001, self._start_ticking)
+        else:
+            self._timer = self.create_timer(period_ns * 1e-9, self._locked(self._on_timer))
         self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.add_post_set_parameters_callback(self._locked(self._apply_parameters))
 
         self._qos = qos
         self._setup_recording(v["record_path"])
@@ -496,7 +540,7 @@ class MuscleNode(Node):
         """The ``~/record`` service, and a recording from start-up if ``record_path`` is set."""
         self._mcap_recorder: McapRecorder | None = None
         self._record_flush_timer = None
-        self.create_service(SetBool, "~/record", self._on_record)
+        self.create_service(SetBool, "~/record", self._locked(self._on_record))
         if record_path:
             try:
                 self._open_recording(record_path)
@@ -552,7 +596,7 @@ class MuscleNode(Node):
         self.add_recorder(rec)
         # writes only happen on ticks and commands; flush also while the clock stands still
         self._record_flush_timer = self.create_timer(
-            0.25, rec.maybe_flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            0.25, self._locked(rec.maybe_flush), clock=Clock(clock_type=ClockType.STEADY_TIME))
         log.info(f"recording to {rec.path}")
         return rec
 
@@ -602,11 +646,13 @@ class MuscleNode(Node):
     # -------------------------------------------------------------- recording
     def add_recorder(self, recorder: MuscleRecorder) -> None:
         """Attach a recorder (see :class:`MuscleRecorder`); it is closed by :meth:`close`."""
-        self._recorders.append(recorder)
+        with self._lock:
+            self._recorders.append(recorder)
 
     def remove_recorder(self, recorder: MuscleRecorder) -> None:
         """Detach a recorder without closing it."""
-        self._recorders.remove(recorder)
+        with self._lock:
+            self._recorders.remove(recorder)
 
     def _on_tick_applied(self, record: TickRecord) -> None:
         """Hook: a tick applied ``record`` (called before the outputs are published)."""
@@ -633,17 +679,44 @@ class MuscleNode(Node):
                 r.on_command(t_ns, topic, float(value), ok, reason)
 
     def _command_callback(self, topic: str):
+        lock = self._lock
+
         def cb(msg: Float64) -> None:
-            self._command(topic, msg.data)
+            with lock:
+                self._command(topic, msg.data)
         return cb
 
     # ------------------------------------------------------------------- tick
+    def _locked(self, fn: Any) -> Any:
+        """``fn`` wrapped to run with the node's lock held."""
+        lock = self._lock
+
+        @functools.wraps(fn)  # keeps fn's signature: rclpy passes a TimerInfo only if asked
+        def call(*args: Any) -> Any:
+            with lock:
+                return fn(*args)
+        return call
+
+    def _start_ticking(self) -> None:
+        """One-shot timer callback: start the tick thread once the node is spun."""
+        if self._start_timer is not None:
+            self.destroy_timer(self._start_timer)
+            self._start_timer = None
+            if not self._closed:
+                self._timer.start()
+
+    def _on_tick_error(self, exc: BaseException) -> None:
+        """The tick thread raised: log it; :func:`main` then ends the process with it."""
+        self.tick_error = exc
+        self.get_logger().error("tick failed, ticking stopped: " + "".join(
+            traceback.format_exception(exc)).rstrip())
+
     def _on_timer(self) -> None:
         t_mono = time.perf_counter_ns()
         if self._last_tick_mono is not None:
             self._tick_intervals_ns.append(t_mono - self._last_tick_mono)
         self._last_tick_mono = t_mono
-        now_ns = self._clock.now().nanoseconds
+        now_ns = self._now_ns()
         plan = self._sched.plan(now_ns)
         if plan.jumped_back:
             self._warn_clock.report(
@@ -703,8 +776,11 @@ class MuscleNode(Node):
     def _publish(self, now_ns: int, out: dict[str, Any]) -> None:
         values = published_outputs(out, self._mode, self._area, self._spindle)
         for key, (pub, msg) in self._pubs.items():
-            msg.data = values[key]
-            pub.publish(msg)
+            # a topic nobody subscribes to (yet) costs only the count (about a third of
+            # an unmatched publish); DDS would deliver the message to no one anyway
+            if pub.get_subscription_count():
+                msg.data = values[key]
+                pub.publish(msg)
         for rec in self._recorders:
             rec.on_outputs(now_ns, values)
 
@@ -717,16 +793,17 @@ class MuscleNode(Node):
         the reset work (0 under sim time before the first ``/clock``: then the next tick
         anchors).
         """
-        if self._hs is not None:
-            self._hs.reset()
-        else:
-            self._driver.reset()
-        self._steps_since_reset = 0
-        self._cmd.reset()
-        now_ns = self._clock.now().nanoseconds
-        self._sched.reset(now_ns)
-        self._pending_reset = 1
-        return now_ns
+        with self._lock:
+            if self._hs is not None:
+                self._hs.reset()
+            else:
+                self._driver.reset()
+            self._steps_since_reset = 0
+            self._cmd.reset()
+            now_ns = self._clock.now().nanoseconds
+            self._sched.reset(now_ns)
+            self._pending_reset = 1
+            return now_ns
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
@@ -837,17 +914,26 @@ class MuscleNode(Node):
                 f"tick_work_us_median={pct(self._tick_work_ns, 0.5)} "
                 f"tick_work_us_p99={pct(self._tick_work_ns, 0.99)}")
 
+    def destroy_node(self) -> None:
+        """Stop the tick thread (it publishes), then destroy the node's entities."""
+        timer = getattr(self, "_timer", None)
+        if isinstance(timer, WallTicker):
+            timer.cancel()
+        super().destroy_node()
+
     def close(self) -> None:
         """SHUTDOWN HOOK: stop ticking, close the recorders, log the summary (idempotent)."""
         if self._closed:
             return
         self._closed = True
-        self._timer.cancel()
-        for r in self._recorders:
-            try:
-                r.close()
-            except Exception as exc:  # a failing recorder must not block shutdown
-                print(f"[muscle_node] closing a recorder failed: {exc!r}", file=sys.stderr)
+        self._timer.cancel()  # the tick thread is joined (outside the lock it takes)
+        with self._lock:
+            for r in self._recorders:
+                try:
+                    r.close()
+                except Exception as exc:  # a failing recorder must not block shutdown
+                    print(f"[muscle_node] closing a recorder failed: {exc!r}",
+                          file=sys.stderr)
         print(f"[muscle_node] {self.get_fully_qualified_name()} {self.summary()}",
               file=sys.stderr, flush=True)
 
@@ -855,6 +941,8 @@ class MuscleNode(Node):
 #: Longest time the spin loop blocks without checking for a stop signal, s (steady clock,
 #: so that a node under sim time with a stopped /clock still exits promptly).
 STOP_POLL_S = 0.1
+#: The muscle_node process's GIL switch interval, s (Python's default is 0.005).
+SWITCH_INTERVAL_S = 0.0005
 
 
 def make_executor(kind: str = "single_threaded") -> Any:
@@ -890,8 +978,17 @@ def main(args: list[str] | None = None) -> int:
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         return make_executor(node.executor_kind)
 
+    def after_spin(node: MuscleNode) -> None:
+        if node.tick_error is not None:  # a bug in a tick: end the process with it
+            raise node.tick_error
+
+    # the tick thread needs the GIL within its tick while the executor thread handles a
+    # command flood: switch threads every 0.5 ms instead of Python's default 5 ms
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     return run_node("muscle_node", lambda: MuscleNode(destroy_on_error=False),
                     (NodeStartupError,), args=args,
+                    keep_spinning=lambda node: node.tick_error is None,
+                    after_spin=after_spin,
                     ros_node=lambda node: node, make_executor=executor_for,
                     destroy=lambda node: node.destroy_node(), poll_s=STOP_POLL_S,
                     on_exit=lambda node: node.close(),

@@ -1,0 +1,83 @@
+"""WallTicker, the muscle node's tick thread (no ROS needed)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from xbridge_ros.ticker import WallTicker
+
+
+def _wait(cond, timeout_s: float = 5.0) -> None:
+    end = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.005)
+
+
+def test_ticks_on_a_grid_under_the_lock_and_stops_on_cancel() -> None:
+    lock = threading.Lock()
+    stamps: list[int] = []
+    held: list[bool] = []
+
+    def tick() -> None:
+        held.append(lock.locked())
+        stamps.append(time.monotonic_ns())
+
+    t = WallTicker(2_000_000, tick, lock)  # 2 ms
+    assert not stamps
+    t.start()
+    _wait(lambda: len(stamps) >= 100)
+    t.cancel()
+    n = len(stamps)
+    assert not t.running and t.ticks == n and all(held)
+    time.sleep(0.02)
+    assert len(stamps) == n  # no tick after cancel returned
+    # on a grid: 100 ticks span about 99 periods (a late wake-up does not shift the
+    # ones after it, unless it is over a period late); generous for a loaded machine
+    span_ms = (stamps[99] - stamps[0]) / 1e6
+    assert 99 * 2.0 - 0.5 <= span_ms <= 99 * 2.0 * 1.5
+
+
+def test_holding_the_lock_delays_ticks_and_the_period_can_change() -> None:
+    lock = threading.RLock()
+    count = [0]
+    t = WallTicker(1_000_000, lambda: count.__setitem__(0, count[0] + 1), lock)
+    t.start()
+    _wait(lambda: count[0] >= 5)
+    with lock:
+        c = count[0]
+        time.sleep(0.05)
+        assert count[0] == c  # the owner's callbacks and the ticks never interleave
+    t.timer_period_ns = 50_000_000  # 50 ms from the next deadline
+    time.sleep(0.06)
+    c = count[0]
+    time.sleep(0.2)
+    assert 1 <= count[0] - c <= 6
+    t.cancel()
+    t.cancel()  # idempotent
+
+
+def test_an_exception_stops_ticking_and_is_reported() -> None:
+    seen: list[BaseException] = []
+
+    def tick() -> None:
+        raise RuntimeError("boom")
+
+    t = WallTicker(1_000_000, tick, threading.Lock(), on_error=seen.append)
+    t.start()
+    _wait(lambda: not t.running)
+    assert isinstance(t.error, RuntimeError) and seen == [t.error] and t.ticks == 0
+
+
+def test_cancel_from_the_callback_and_bad_period() -> None:
+    holder: list[WallTicker] = []
+    t = WallTicker(1_000_000, lambda: holder[0].cancel(), threading.Lock())
+    holder.append(t)
+    t.start()
+    _wait(lambda: not t.running)
+    assert t.error is None
+    with pytest.raises(ValueError):
+        WallTicker(0, lambda: None, threading.Lock())
