@@ -483,6 +483,35 @@ def test_in_process_wall_clock_steps_match_elapsed_time_and_params(ros_context, 
 
 
 @pytest.mark.ros
+def test_in_process_tick_thread_error_stops_ticking_and_is_kept(ros_context,
+                                                                spinner) -> None:
+    """A tick that raises stops the tick thread; the error is kept for muscle_node's main
+    (which ends the process with it) instead of vanishing with the thread."""
+    node = _make_node(ros_context, tick_source="thread")
+    spinner.add(node)
+    _wait_for(lambda: node.ticks > 5)
+
+    def broken(now_ns):
+        raise RuntimeError("scheduler broke")
+
+    node._sched.plan = broken
+    _wait_for(lambda: node.tick_error is not None)
+    ticks = node.ticks
+    time.sleep(0.05)
+    assert isinstance(node.tick_error, RuntimeError) and node.ticks == ticks
+    assert not node._timer.running
+    spinner.executor.remove_node(node)
+    node.destroy_node()
+
+
+def _wait_for(cond, timeout_s: float = 10.0) -> None:
+    end = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.01)
+
+
+@pytest.mark.ros
 def test_in_process_sim_time_is_deterministic_and_holds_commands(ros_context,
                                                                 spinner) -> None:
     """Two runs of the same /clock and command sequence give identical outputs; the

@@ -14,6 +14,10 @@ owner's step schedule, which reads its own clock, makes up the model time).
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import os
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -21,6 +25,23 @@ from collections.abc import Callable
 #: Longest single sleep, s: bounds how long :meth:`WallTicker.cancel` waits for the
 #: thread at slow tick rates.
 MAX_SLEEP_S = 0.05
+#: Timer slack of the tick thread, ns (Linux ``PR_SET_TIMERSLACK``; the default of 50 us
+#: lets every sleep overshoot by up to that much). Set from the environment variable
+#: ``XBRIDGE_ROS_TIMER_SLACK_NS`` if given.
+TIMER_SLACK_NS = int(os.environ.get("XBRIDGE_ROS_TIMER_SLACK_NS", "1000"))
+_PR_SET_TIMERSLACK = 29
+
+
+def set_thread_timer_slack(ns: int) -> bool:
+    """Set the calling thread's timer slack to ``ns`` nanoseconds (Linux); False if the
+    platform has no such setting or refuses it."""
+    if not sys.platform.startswith("linux") or ns <= 0:
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(int(ns)), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
 
 
 class WallTicker:
@@ -70,6 +91,7 @@ class WallTicker:
             self._thread.join()
 
     def _run(self) -> None:
+        set_thread_timer_slack(TIMER_SLACK_NS)
         mono, sleep, stop = time.monotonic_ns, time.sleep, self._stop
         deadline = mono()
         while not stop.is_set():
