@@ -6,12 +6,15 @@ This module is imported only when a model is built with the ``"numba"`` backend
 one signature when this module is imported, the other entry points on first use;
 all are cached on disk (``cache=True``; numba falls back to a user cache directory
 when the package directory is read-only, and to no cache at all when no directory
-is writable). The helpers are inlined into the entry points (see :func:`_inline`).
+is writable). The small helpers are inlined into their callers (see :func:`_inline`).
 
 Every function mirrors one piece of :class:`xbridge_ros.core.model.HalfSarcomereBatch`
 operation for operation (no fastmath, no reassociation), so the two backends
 agree to rounding; only the order of the sums over bins differs (numpy uses
-pairwise / SIMD sums), so they are not bit-identical. Within this backend the
+pairwise / SIMD sums), so they are not bit-identical. The one deliberate
+difference is inside the slack root search, which finds the same roots (to
+rounding, within ROOT_TOLERANCE_NM) without building shifted distributions:
+see :func:`_find_zero`. Within this backend the
 same inputs always give bit-identical outputs, and one multi-step call
 (:func:`run_cells`) gives exactly what the same steps one at a time give.
 
@@ -77,8 +80,11 @@ def _inline(fn):
     """_jit for the helpers, inlined into their callers at the numba IR level.
 
     A call between compiled functions that passes arrays costs about 50 ns here
-    (reference counts of every array argument), more than an 81-bin loop; the
-    slack step makes dozens of such calls. Inlined, the step is one function.
+    (reference counts of every array argument), more than an 81-bin loop, so the
+    small helpers are inlined. The slack step (_slack_step) and its root search
+    (_find_zero) stay compiled functions of their own: called at most three times
+    per step, and inlining their call sites multiplies the cold compile time (with
+    _find_zero inlined, about 20 s instead of 9 s, for no measurable speed-up).
     """
     return _jit(fn, inline="always")
 
@@ -239,172 +245,210 @@ def _kinetics(src, c, A, dst):
 
 
 @_inline
-def _cached_dot(n, c, k, kc):
-    """_dot_shifted(n, c, k), remembering the last two k in kc = [k_a, d_a, k_b, d_b, next]."""
-    if kc[4] != 0.0:
-        if kc[0] == k:
-            return kc[1]
-        if kc[2] == k:
-            return kc[3]
-    nb = n.size
-    d = 0.0 if (k > nb or k < -nb) else _dot_shifted(n, c, int(k))
-    if kc[4] == 0.0:        # empty: fill both slots' keys so the lookups above are safe
-        kc[0] = k
-        kc[1] = d
-        kc[2] = math.nan
-        kc[4] = 2.0         # next fill: slot b
-    elif kc[4] == 2.0:
-        kc[2] = k
-        kc[3] = d
-        kc[4] = 1.0         # next fill: slot a
-    else:
-        kc[0] = k
-        kc[1] = d
-        kc[4] = 2.0
-    return d
+def _kinetics_sums(src, c, A, dst):
+    """_kinetics(src, c, A, dst), returning (_dot(dst, c), _sum(dst)) up to rounding.
+
+    The two sums come out of the same pass (four partial sums each), for the slack
+    step's second root search; not the order of _dot and _sum, so never use them
+    for a step's outputs (those are the next step's cached sums).
+    """
+    nb = src.size
+    i_dec = C_XV + nb
+    i_gain = C_XV + 2 * nb
+    m = nb - nb % 4
+    d0 = d1 = d2 = d3 = 0.0
+    f0 = f1 = f2 = f3 = 0.0
+    for j in range(0, m, 4):
+        x = src[j] * c[i_dec + j] + c[i_gain + j] * A
+        x = x if x >= TINY else 0.0
+        dst[j] = x
+        d0 += x * c[C_XV + j]
+        f0 += x
+        x = src[j + 1] * c[i_dec + j + 1] + c[i_gain + j + 1] * A
+        x = x if x >= TINY else 0.0
+        dst[j + 1] = x
+        d1 += x * c[C_XV + j + 1]
+        f1 += x
+        x = src[j + 2] * c[i_dec + j + 2] + c[i_gain + j + 2] * A
+        x = x if x >= TINY else 0.0
+        dst[j + 2] = x
+        d2 += x * c[C_XV + j + 2]
+        f2 += x
+        x = src[j + 3] * c[i_dec + j + 3] + c[i_gain + j + 3] * A
+        x = x if x >= TINY else 0.0
+        dst[j + 3] = x
+        d3 += x * c[C_XV + j + 3]
+        f3 += x
+    for j in range(m, nb):
+        x = src[j] * c[i_dec + j] + c[i_gain + j] * A
+        x = x if x >= TINY else 0.0
+        dst[j] = x
+        d0 += x * c[C_XV + j]
+        f0 += x
+    return (d0 + d1) + (d2 + d3), (f0 + f1) + (f2 + f3)
 
 
 @_inline
-def _force_moved(n, c, L, s, D0, kc):
-    """Total force of distribution n at length L moved by s nm (model._cell_force).
+def _force_in(c, L, s, Da, Db, k_lo):
+    """Total force at length L + s of a distribution moved by s nm, within one bin segment.
 
-    The shifted distribution is linear in the interpolation weight w, so its force
-    sum is (1 - w) D(k) + w D(k + 1) with D(k) the sum for a whole shift of k bins;
-    kc caches the last two D(k) (reset kc[4] = 0 when n changes), so the root
-    search costs one bin loop per breakpoint crossed, not one per evaluation.
-    D0 is the unshifted sum (s == 0).
+    The moved distribution is linear in the interpolation weight, so its force sum
+    is (1 - w) D(k) + w D(k + 1), D(k) the sum for a whole shift of k bins; here
+    k = k_lo, Da = D(k_lo), Db = D(k_lo + 1) and w = c s / dx - k_lo, clipped to
+    [0, 1] (s lies in the segment, up to rounding at its ends).
     """
-    if s == 0.0:
-        return c[P_K] * D0 + _passive(c, L)
-    p = c[P_C] * s / c[P_DX]
-    k = math.floor(p)
-    w = p - k
-    da = _cached_dot(n, c, k, kc)
-    db = _cached_dot(n, c, k + 1.0, kc)
-    return c[P_K] * ((1.0 - w) * da + w * db) + _passive(c, L + s)
+    w = c[P_C] * s / c[P_DX] - k_lo
+    if w < 0.0:
+        w = 0.0
+    elif w > 1.0:
+        w = 1.0
+    return c[P_K] * ((1.0 - w) * Da + w * Db) + _passive(c, L + s)
 
 
 @_jit
-def _illinois(n, c, L, D0, kc, a, fa, b, fb):
-    """model._illinois on F(s) = _force_moved(n, c, L, s): a root within ROOT_TOLERANCE_NM.
+def _find_zero(n, c, L, D0, fb, F_now, s_limit):
+    """model.HalfSarcomereBatch._find_zero: (s, status), status OK, _NONE or NO_ROOT.
 
+    D0 = _dot(n, c) and fb = _sum(n), up to rounding. The bracket walk steps over
+    the breakpoints of the piecewise-linear F(s) (a shift by a whole bin, k = -1,
+    -2, .. shortening, +1, +2, .. lengthening), as the model does. The force sum at
+    a whole shift k needs no pass over the bins: moving every head by k bins adds
+    k dx to each moment arm, and the heads shifted off the grid drop out, so
+        D(k) = (D0 - R1) + k dx (fb - R0),
+    with R0, R1 the mass and moment sum of the heads off the grid, which the walk
+    adds up one bin per breakpoint. (Once more than half the mass is off the grid
+    the tail is summed directly, where the difference would lose digits; every
+    head off: D = 0.) Inside the bracket, one bin segment, F is evaluated in O(1)
+    from the two end sums (_force_in); where F is linear there (passive force off
+    or linear), false position lands on the root up to rounding and a probe just
+    across it (one Newton correction plus a margin) verifies a sign change within
+    ROOT_TOLERANCE_NM; otherwise (exponential passive force, a passive kink, a
+    bracket past the grid) the model's Illinois iteration narrows the bracket.
     Returns, like the model, a point with F >= 0 that ends a sign change at most
-    ROOT_TOLERANCE_NM wide; where F is linear on the bracket that takes two
-    evaluations (false position, then a probe across the root) instead of the
-    Illinois iterations, and lies closer to the exact root than the model's end.
+    ROOT_TOLERANCE_NM wide (the false-position point itself when F >= 0 there,
+    closer to the exact root than the model's bracket end).
     """
-    if a > b:
-        a, fa, b, fb = b, fb, a, fa
+    if F_now == 0.0:
+        return 0.0, OK
+    nb = n.size
+    dx = c[P_DX]
+    h = dx / c[P_C]
+    short = F_now > 0
+    sign = -1.0 if short else 1.0
+    exhausted = (nb + 1) * h
+    half = 0.5 * fb
+    R0 = 0.0
+    R1 = 0.0
+    direct = False
+    s_prev = 0.0
+    F_prev = F_now
+    D_prev = D0
+    step = h
+    m = 0
+    # ---- bracket: the first breakpoint past the sign change
+    while True:
+        m += 1
+        if m <= nb:
+            i = m - 1 if short else nb - m  # the bin whose heads leave the grid at shift m
+            x = n[i]
+            R0 += x
+            R1 += x * c[C_XV + i]
+            if m == nb:
+                D = 0.0
+            elif direct or fb - R0 < half:
+                direct = True
+                D = _dot_shifted(n, c, -m if short else m)
+            else:
+                D = (D0 - R1) + (sign * m) * dx * (fb - R0)
+            s = sign * m * h
+        else:
+            D = 0.0
+            if short:
+                s = -m * h
+            else:
+                if s_prev >= exhausted:
+                    step *= 2.0
+                s = s_prev + step
+        if not short and s >= 1e7:
+            return 0.0, NO_ROOT
+        if short:
+            if s <= s_limit:
+                s = s_limit
+                Fs = _force_in(c, L, s, D, D_prev, -m)
+            else:
+                Fs = c[P_K] * D + _passive(c, L + s)
+            if Fs <= 0:
+                a, fa, b, fb_ = s, Fs, s_prev, F_prev
+                Da, Db, k_lo = D, D_prev, -m
+                break
+            if s == s_limit:
+                return 0.0, _NONE
+        else:
+            Fs = c[P_K] * D + _passive(c, L + s)
+            if Fs >= 0:
+                a, fa, b, fb_ = s_prev, F_prev, s, Fs
+                Da, Db, k_lo = D_prev, D, m - 1
+                break
+        s_prev = s
+        F_prev = Fs
+        D_prev = D
+    # ---- the root inside [a, b]
     if fa == 0.0:
-        return a
-    if fb == 0.0:
-        return b
+        return a, OK
+    if fb_ == 0.0:
+        return b, OK
     if c[P_PCODE] != 2.0 and b - a > ROOT_TOLERANCE_NM:
-        # F is linear in s on the bracket (one bin segment of the piecewise-linear
-        # force; passive force off or linear): false position lands on the root up
-        # to rounding. A probe just across it (one Newton correction plus a margin)
-        # verifies a sign change within ROOT_TOLERANCE_NM; otherwise the bracket is
-        # narrowed by these points and Illinois goes on.
-        x = (a * fb - b * fa) / (fb - fa)
+        x = (a * fb_ - b * fa) / (fb_ - fa)
         if a < x < b:
-            fx = _force_moved(n, c, L, x, D0, kc)
+            fx = _force_in(c, L, x, Da, Db, k_lo)
             if fx == 0.0:
-                return x
-            est = x - fx * ((b - a) / (fb - fa))
+                return x, OK
+            est = x - fx * ((b - a) / (fb_ - fa))
             margin = 1e-12 + 16.0 * 2.220446049250313e-16 * abs(x)
             # towards the end where F has the other sign than at x
-            if (fx > 0) == (fb > 0):
+            if (fx > 0) == (fb_ > 0):
                 y = est - margin
             else:
                 y = est + margin
             if a < y < b and abs(y - x) <= ROOT_TOLERANCE_NM:
-                fy = _force_moved(n, c, L, y, D0, kc)
+                fy = _force_in(c, L, y, Da, Db, k_lo)
                 if (fy > 0) != (fx > 0) or fy == 0.0:
                     if fx >= 0:
-                        return x
-                    return y
-            if (fx > 0) == (fb > 0):
-                b, fb = x, fx
+                        return x, OK
+                    return y, OK
+            if (fx > 0) == (fb_ > 0):
+                b, fb_ = x, fx
             else:
                 a, fa = x, fx
     side = 0
     for _ in range(200):
         if b - a <= ROOT_TOLERANCE_NM:
             break
-        x = (a * fb - b * fa) / (fb - fa)
+        x = (a * fb_ - b * fa) / (fb_ - fa)
         if not (a < x < b):
             x = 0.5 * (a + b)
-        fx = _force_moved(n, c, L, x, D0, kc)
+        fx = _force_in(c, L, x, Da, Db, k_lo)
         if fx == 0.0:
-            return x
-        if (fx > 0) == (fb > 0):
-            b, fb = x, fx
+            return x, OK
+        if (fx > 0) == (fb_ > 0):
+            b, fb_ = x, fx
             if side == -1:
                 fa *= 0.5
             side = -1
         else:
             a, fa = x, fx
             if side == 1:
-                fb *= 0.5
+                fb_ *= 0.5
             side = 1
-    return a if fa >= 0 else b
+    return (a if fa >= 0 else b), OK
 
 
 @_jit
-def _find_zero(n, c, L, D0, kc, F_now, s_limit):
-    """model.HalfSarcomereBatch._find_zero: (s, status), status OK, _NONE or NO_ROOT.
-
-    D0: the unshifted force sum of n, _dot(n, c); kc: a 5-value scratch for the D(k)
-    cache.
-    """
-    if F_now == 0.0:
-        return 0.0, OK
-    # seed the D(k) cache with D(0) = D0: _dot_shifted(n, c, 0) is _dot(n, c), the
-    # same sum in the same order, so this saves one bin loop and changes no bit
-    kc[0] = 0.0
-    kc[1] = D0
-    kc[2] = math.nan
-    kc[4] = 2.0
-    h = c[P_DX] / c[P_C]
-    if F_now > 0:
-        prev_s = 0.0
-        prev_F = F_now
-        m = 1
-        while True:
-            s = -m * h
-            if s <= s_limit:
-                s = s_limit
-            Fs = _force_moved(n, c, L, s, D0, kc)
-            if Fs <= 0:
-                return _illinois(n, c, L, D0, kc, s, Fs, prev_s, prev_F), OK
-            if s == s_limit:
-                return 0.0, _NONE
-            prev_s = s
-            prev_F = Fs
-            m += 1
-    prev_s = 0.0
-    prev_F = F_now
-    exhausted = (n.size + 1) * h
-    s = h
-    step = h
-    while s < 1e7:
-        Fs = _force_moved(n, c, L, s, D0, kc)
-        if Fs >= 0:
-            return _illinois(n, c, L, D0, kc, prev_s, prev_F, s, Fs), OK
-        prev_s = s
-        prev_F = Fs
-        if s >= exhausted:
-            step *= 2.0
-        s += step
-    return 0.0, NO_ROOT
-
-
-@_jit
-def _slack_step(n, c, L, D0, F0, target, fa, w1, w2, kc, dst):
+def _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst):
     """model._slack_step: (L_new, status); on OK the new distribution is in dst."""
     ds = target - L
     if F0 > 0:
-        s0, st = _find_zero(n, c, L, D0, kc, F0, ds)
+        s0, st = _find_zero(n, c, L, D0, fb0, F0, ds)
         if st != OK:
             return 0.0, st
     elif F0 == 0:
@@ -412,7 +456,7 @@ def _slack_step(n, c, L, D0, F0, target, fa, w1, w2, kc, dst):
             return 0.0, _NONE
         s0 = 0.0
     else:
-        s0, st = _find_zero(n, c, L, D0, kc, F0, -math.inf)
+        s0, st = _find_zero(n, c, L, D0, fb0, F0, -math.inf)
         if st != OK:
             return 0.0, st
         if L + s0 <= target:
@@ -423,14 +467,15 @@ def _slack_step(n, c, L, D0, F0, target, fa, w1, w2, kc, dst):
     if s0 != 0.0:
         _shift(n, cf * s0 / dx, w1)
         n1 = w1
+        fb1 = _sum(w1)
     else:
         n1 = n
+        fb1 = fb0
     fo1 = _overlap(c, L1)
-    A1 = max(0.0, min(fa, fa * fo1) - _sum(n1))
-    _kinetics(n1, c, A1, w2)
-    D1 = _dot(w2, c)
-    F1 = c[P_K] * D1 + _passive(c, L1)
-    s1, st = _find_zero(w2, c, L1, D1, kc, F1, target - L1)
+    A1 = max(0.0, min(fa, fa * fo1) - fb1)
+    D2, fb2 = _kinetics_sums(n1, c, A1, w2)
+    F1 = c[P_K] * D2 + _passive(c, L1)
+    s1, st = _find_zero(w2, c, L1, D2, fb2, F1, target - L1)
     if st == NO_ROOT:
         return 0.0, st
     if st == _NONE:
@@ -446,7 +491,7 @@ def _slack_step(n, c, L, D0, F0, target, fa, w1, w2, kc, dst):
 
 
 @_jit
-def _cell_step(n, c, L, fb0, D0, fa, cmd, w1, w2, kc, dst):
+def _cell_step(n, c, L, fb0, D0, fa, cmd, w1, w2, dst):
     """One step of one cell from distribution n at length L into dst: (L_new, status).
 
     fb0 = _sum(n) and D0 = _dot(n, c), the sums the previous step output.
@@ -456,7 +501,7 @@ def _cell_step(n, c, L, fb0, D0, fa, cmd, w1, w2, kc, dst):
     F0 = c[P_K] * D0 + _passive(c, L)
     if F0 < 0 or (ds < 0 and (F0 == 0 or
                               F0 + ds * (c[P_K] * c[P_C] * fb0 + _passive_slope(c, L)) <= 0)):
-        L_new, st = _slack_step(n, c, L, D0, F0, target, fa, w1, w2, kc, dst)
+        L_new, st = _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst)
         if st != _NONE:
             return L_new, st
     fo = _overlap(c, target)
@@ -511,12 +556,11 @@ def _step_one(S, C, fa, cmd):
     s = S[0]
     c = C[0]
     nb = s.size - S_N
-    work = np.empty(3 * nb + 5)
+    work = np.empty(3 * nb)
     fb0, D0 = _sums(s, c)
     n = s[S_N:]
     dst = work[2 * nb:3 * nb]
-    L_new, st = _cell_step(n, c, s[0], fb0, D0, fa, cmd, work[:nb], work[nb:2 * nb],
-                           work[3 * nb:], dst)
+    L_new, st = _cell_step(n, c, s[0], fb0, D0, fa, cmd, work[:nb], work[nb:2 * nb], dst)
     if st != OK:
         return st, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, fa, cmd
     D = _dot(dst, c)
@@ -555,14 +599,14 @@ def step_cells(S, C, fa, cmd, S_out, out):
     """
     N = S.shape[0]
     nb = S.shape[1] - S_N
-    work = np.empty(2 * nb + 5)
+    work = np.empty(2 * nb)
     for i in range(N):
         s = S[i]
         c = C[i]
         fb0, D0 = _sums(s, c)
         dst = S_out[i, S_N:]
         L_new, st = _cell_step(s[S_N:], c, s[0], fb0, D0, fa[i], cmd[i], work[:nb],
-                               work[nb:2 * nb], work[2 * nb:], dst)
+                               work[nb:2 * nb], dst)
         if st != OK:
             return i
         fb, D = _outputs(dst, c, L_new, cmd[i], out[i])
@@ -586,10 +630,9 @@ def run_cells(S, C, fa, cmd, out):
     T = fa.shape[0]
     N = S.shape[0]
     nb = S.shape[1] - S_N
-    work = np.empty(4 * nb + 5)
+    work = np.empty(4 * nb)
     w1 = work[:nb]
     w2 = work[nb:2 * nb]
-    kc = work[4 * nb:]
     for i in range(N):
         c = C[i]
         cur = work[2 * nb:3 * nb]
@@ -600,7 +643,7 @@ def run_cells(S, C, fa, cmd, out):
             cur[j] = s[S_N + j]
         L = s[0]
         for k in range(T):
-            L, st = _cell_step(cur, c, L, fb, D, fa[k, i], cmd[k, i], w1, w2, kc, nxt)
+            L, st = _cell_step(cur, c, L, fb, D, fa[k, i], cmd[k, i], w1, w2, nxt)
             if st != OK:
                 return T * i + k
             fb, D = _outputs(nxt, c, L, cmd[k, i], out[k, i])
