@@ -22,8 +22,9 @@ all with the commands held at the start of the tick, and then publishes the outp
 the last step once. The tick comes from a thread of the node's own on the wall clock
 (``tick_source`` auto/thread, :class:`~xbridge_ros.ticker.WallTicker`; it starts when the
 node is first spun) or from an rclpy timer (``tick_source`` timer, and always under
-``use_sim_time``, where ticks follow ``/clock``). Every callback that touches the model,
-the commands or the recorders holds one lock, so ticks and commands never interleave.
+``use_sim_time``, where ticks follow ``/clock``). Ticks, services, parameter changes and
+recorder writes hold one lock, so they never interleave; a command callback stores its
+value without it (one dict store, which the tick copies: both atomic under the GIL).
 
 Command holding (the sentence of the docs): every model step of a tick uses the
 commands (activation or calcium, length, MTU length or force, gammas) of the latest
@@ -346,8 +347,8 @@ class MuscleNode(Node):
         #: What drives the ticks: "thread" (WallTicker) or "timer" (rclpy timer).
         self.tick_source = ("timer" if v["tick_source"] == "timer" or self._use_sim_time()
                             else "thread")
-        #: Held by every callback that touches the model, commands or recorders (the
-        #: tick thread and the executor's callbacks run concurrently).
+        #: Held by ticks, services, parameter changes and recorder writes (the tick
+        #: thread and the executor's callbacks run concurrently).
         self._lock = threading.RLock()
         #: The exception that stopped the tick thread, or None.
         self.tick_error: BaseException | None = None
@@ -674,16 +675,17 @@ class MuscleNode(Node):
                 f"rejected {topic} command: {reason}; keeping the last good value "
                 f"({topic} {held!r}{unit}; {self._cmd.rejected_total} rejected so far)")
         if self._recorders:
-            t_ns = self._clock.now().nanoseconds
-            for r in self._recorders:
-                r.on_command(t_ns, topic, float(value), ok, reason)
+            with self._lock:  # the recorders also take the tick thread's writes
+                t_ns = self._clock.now().nanoseconds
+                for r in self._recorders:
+                    r.on_command(t_ns, topic, float(value), ok, reason)
 
     def _command_callback(self, topic: str):
-        lock = self._lock
-
+        # Without the lock: holding a value is one dict store (the tick copies the dict,
+        # both atomic under the GIL), and a command flood must not take the lock from
+        # the tick thread message by message; recorders are written under the lock.
         def cb(msg: Float64) -> None:
-            with lock:
-                self._command(topic, msg.data)
+            self._command(topic, msg.data)
         return cb
 
     # ------------------------------------------------------------------- tick
@@ -942,7 +944,7 @@ class MuscleNode(Node):
 #: so that a node under sim time with a stopped /clock still exits promptly).
 STOP_POLL_S = 0.1
 #: The muscle_node process's GIL switch interval, s (Python's default is 0.005).
-SWITCH_INTERVAL_S = 0.0005
+SWITCH_INTERVAL_S = 0.0001
 
 
 def make_executor(kind: str = "single_threaded") -> Any:
@@ -983,7 +985,8 @@ def main(args: list[str] | None = None) -> int:
             raise node.tick_error
 
     # the tick thread needs the GIL within its tick while the executor thread handles a
-    # command flood: switch threads every 0.5 ms instead of Python's default 5 ms
+    # command flood: switch threads every 0.1 ms instead of Python's default 5 ms (at
+    # 20 000 commands/s: about 0.8-0.95 kHz of ticks instead of 0.2-0.8 kHz, measured)
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     return run_node("muscle_node", lambda: MuscleNode(destroy_on_error=False),
                     (NodeStartupError,), args=args,
