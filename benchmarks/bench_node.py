@@ -5,9 +5,9 @@ one model step per tick: dt = 1 / rate) and measures from a subscriber in this
 process:
 
 * achieved tick rate: ``force`` messages per second over the window;
-* tick jitter: |arrival interval - period|, median and p99 (subscriber side, so
-  it includes the transport), and the node's own tick-interval p99 (from its
-  shutdown summary);
+* tick jitter: |arrival interval - period|, median and p99, at the subscriber (so it
+  includes the DDS transport and this Python subscriber's own wake-ups), and the
+  node's own tick jitter p99 (|tick interval - period| from its shutdown summary);
 * CPU use of the node process (all threads; utime + stime from /proc/PID/stat), %
   of one core;
 * latency from a length command (1 nm step every 100 ms) to the arrival of the
@@ -26,7 +26,7 @@ and no skipped steps). ``--flood HZ`` adds a separate process that floods
 
 Usage: ``source scripts/env.sh; python benchmarks/bench_node.py [--window 3]
 [--rates 1000,2000,...] [--tick-source auto] [--executor single_threaded]
-[--no-compare] [--flood 20000]``
+[--repeat 3] [--no-compare] [--flood 20000]``
 """
 
 from __future__ import annotations
@@ -161,12 +161,14 @@ def run(rate: float, window: float, flood: float, exe: str,
                 lat.append((t - s) / 1e3)
                 break
             prev = v
-    m = re.search(r"skipped_steps=(\d+).*tick_interval_us_p99=([\d.]+)", err)
+    m = re.search(r"skipped_steps=(\d+).*tick_interval_us_p99=([\d.]+).*"
+                  r"tick_jitter_us_p99=([\d.]+)", err)
     return {
         "config": f"{tick_source}/{executor}" + (" (all subscribed)" if subscribe_all else ""),
         "rate": rate, "achieved": len([t for t in times if t >= w0 * 1e9]) / (w1 - w0),
         "jit_med": pct(jitter, 0.5), "jit_p99": pct(jitter, 0.99),
         "node_int_p99": float(m.group(2)) if m else float("nan"),
+        "node_jit_p99": float(m.group(3)) if m else float("nan"),
         "skipped": int(m.group(1)) if m else -1,
         "cpu": 100 * (c1 - c0) / (w1 - w0),
         "lat_med": statistics.median(lat) if lat else float("nan"),
@@ -176,8 +178,8 @@ def run(rate: float, window: float, flood: float, exe: str,
 
 def show(r: dict) -> None:
     print(f"{r['config']:>22} {r['rate']:6.0f} Hz  achieved {r['achieved']:8.1f} Hz  jitter med "
-          f"{r['jit_med']:7.1f} us p99 {r['jit_p99']:8.1f} us (node-side interval p99 "
-          f"{r['node_int_p99']:.0f} us)  CPU {r['cpu']:5.1f} %  cmd->force latency med "
+          f"{r['jit_med']:7.1f} us p99 {r['jit_p99']:8.1f} us (node-side tick jitter p99 "
+          f"{r['node_jit_p99']:.0f} us)  CPU {r['cpu']:5.1f} %  cmd->force latency med "
           f"{r['lat_med']:7.1f} us max-ish(p99) {r['lat_p99']:8.1f} us "
           f"[{r['n_lat']}/{r['n_sent']}]  skipped {r['skipped']}", flush=True)
 
@@ -193,6 +195,8 @@ def main() -> int:
     ap.add_argument("--tick-source", default="auto",
                     help="muscle_node's tick_source parameter for the rate sweep: "
                          "auto | thread | timer")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="repetitions of the 1 kHz comparison (medians are printed)")
     ap.add_argument("--no-compare", action="store_true",
                     help="skip the 1 kHz comparison of tick sources and executors")
     ap.add_argument("--flood", type=float, default=0.0,
@@ -204,19 +208,31 @@ def main() -> int:
     print(f"muscle_node benchmark: {exe}, {os.cpu_count()} CPUs, window {a.window} s"
           + (f", flood {a.flood:.0f} msg/s" if a.flood else ""))
     if not a.no_compare:
-        # 1 kHz, every tick source x executor; ratios against the rclpy-timer baseline
-        print("1 kHz by tick_source/executor (baseline: timer/single_threaded):")
-        rows = [run(1000.0, a.window, a.flood, exe, ex, src, every)
-                for src, ex, every in (("timer", "single_threaded", False),
-                                       ("timer", "events", False),
-                                       ("thread", "single_threaded", False),
-                                       ("thread", "events", False),
-                                       ("thread", "single_threaded", True))]
-        for r in rows:
-            show(r)
-        base = rows[0]["cpu"]
-        print("CPU ratio to baseline: " + ", ".join(
-            f"{r['config']} {r['cpu'] / base:.2f}" for r in rows))
+        # 1 kHz, every tick source x executor, each repeated; the CPU ratio to the
+        # rclpy-timer baseline is taken within each repetition, then the median
+        print(f"1 kHz by tick_source/executor, {a.repeat} repetition(s) "
+              "(baseline: timer/single_threaded):")
+        configs = (("timer", "single_threaded", False), ("timer", "events", False),
+                   ("thread", "single_threaded", False), ("thread", "events", False),
+                   ("thread", "single_threaded", True))
+        reps = []
+        for _ in range(a.repeat):
+            rows = [run(1000.0, a.window, a.flood, exe, ex, src, every)
+                    for src, ex, every in configs]
+            for r in rows:
+                show(r)
+                r["ratio"] = r["cpu"] / rows[0]["cpu"]
+            reps.append(rows)
+        print("medians over the repetitions:")
+        for i in range(len(configs)):
+            col = [rows[i] for rows in reps]
+            med = {k: statistics.median(r[k] for r in col)
+                   for k in ("achieved", "jit_p99", "node_jit_p99", "cpu", "ratio")}
+            print(f"{col[0]['config']:>40}  achieved {med['achieved']:7.1f} Hz  jitter p99 "
+                  f"{med['jit_p99']:7.1f} us (node-side {med['node_jit_p99']:5.0f} us)  "
+                  f"CPU {med['cpu']:5.1f} % (range "
+                  f"{min(r['cpu'] for r in col):.1f}-{max(r['cpu'] for r in col):.1f})  "
+                  f"ratio to baseline {med['ratio']:.2f}")
         print(f"rate sweep with tick_source {a.tick_source}, executor {a.executor}:")
     best = None
     for rate in [float(x) for x in a.rates.split(",")]:

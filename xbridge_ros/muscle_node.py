@@ -384,7 +384,6 @@ class MuscleNode(Node):
         self._recorders: list[MuscleRecorder] = []
         self._pending_reset = 1
         self._steps_since_reset = 0
-        self.last_tick_record: TickRecord | None = None
         self.ticks = 0
         #: Driver steps whose force balance did not converge (mtu and force modes).
         self.unconverged_steps = 0
@@ -407,6 +406,8 @@ class MuscleNode(Node):
             typ = Bool if OUTPUT_TYPES[key] == OUTPUT_TYPES["slack"] else Float64
             self._pubs[key] = (self.create_publisher(typ, key, qos), typ())
         self._pub_force = self._pubs["force"][0]
+        self._pub_keys = tuple(self._pubs)
+        self._pub_list = tuple(self._pubs.values())
         self._warn_cmd: dict[str, ThrottledReporter] = {}
         for topic in cmd_topics:
             self._warn_cmd[topic] = ThrottledReporter(WARN_INTERVAL_S, log.warning)
@@ -656,8 +657,8 @@ class MuscleNode(Node):
             self._recorders.remove(recorder)
 
     def _on_tick_applied(self, record: TickRecord) -> None:
-        """Hook: a tick applied ``record`` (called before the outputs are published)."""
-        self.last_tick_record = record
+        """Hook: a tick applied ``record`` (called, while recorders are attached, before
+        the outputs are published)."""
         for r in self._recorders:
             r.on_tick_applied(record)
 
@@ -735,16 +736,16 @@ class MuscleNode(Node):
         cmds = self._cmd.snapshot()
         first = self._steps_since_reset
         dt = self._dt_s
-        done, result = 0, None
+        done, values = 0, ()
         try:
             if self._hs is not None:  # plain length mode: the half-sarcomere itself
                 step, f_act, length = self._hs.step, cmds["activation"], cmds["length_cmd_nm"]
                 for _ in range(plan.n_steps):
                     r = step(dt, f_act, length)
                     done += 1
-                if done:
-                    result = {"stress_N_per_m2": r.force, "bound_fraction": r.f_bound,
-                              "slack": r.slack, "hs_length_nm": r.hs_length}
+                if done:  # BASE_OUTPUTS, in order (what published_outputs gives here)
+                    force = r.force * self._area if self._area > 0 else r.force
+                    values = (force, r.f_bound, r.slack, r.hs_length)
             else:
                 step = self._driver.step
                 result = step(dt, cmds)  # the tick's commands; the driver holds them after
@@ -761,6 +762,8 @@ class MuscleNode(Node):
                         f"{bad} step(s) of this tick did not converge to solver tolerance "
                         f"(residual {result.get('residual_N', math.nan):.3g} N on the last; "
                         f"{self.unconverged_steps} in total)")
+                out = published_outputs(result, self._mode, self._area, self._spindle)
+                values = tuple(out[key] for key in self._pub_keys)
         except ModelInputError as exc:  # defensive: commands are validated on arrival
             self._warn_model.report(f"model step refused: {exc}")
         self.ticks += 1
@@ -768,23 +771,26 @@ class MuscleNode(Node):
             return
         self.max_steps_per_tick = max(self.max_steps_per_tick, done)
         self._steps_since_reset = first + done
-        self._on_tick_applied(TickRecord(first, done, cmds.get("activation", math.nan),
-                                         cmds.get("length_cmd_nm", math.nan),
-                                         self._pending_reset, now_ns, cmds))
+        if self._recorders:
+            self._on_tick_applied(TickRecord(first, done, cmds.get("activation", math.nan),
+                                             cmds.get("length_cmd_nm", math.nan),
+                                             self._pending_reset, now_ns, cmds))
         self._pending_reset = 0
-        self._publish(now_ns, result)
+        self._publish(now_ns, values)
         self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
 
-    def _publish(self, now_ns: int, out: dict[str, Any]) -> None:
-        values = published_outputs(out, self._mode, self._area, self._spindle)
-        for key, (pub, msg) in self._pubs.items():
+    def _publish(self, now_ns: int, values: Sequence[Any]) -> None:
+        """Publish one tick's outputs, ``values`` in the order of the output topics."""
+        for (pub, msg), value in zip(self._pub_list, values):
             # a topic nobody subscribes to (yet) costs only the count (about a third of
             # an unmatched publish); DDS would deliver the message to no one anyway
             if pub.get_subscription_count():
-                msg.data = values[key]
+                msg.data = value
                 pub.publish(msg)
-        for rec in self._recorders:
-            rec.on_outputs(now_ns, values)
+        if self._recorders:
+            out = dict(zip(self._pub_keys, values))
+            for rec in self._recorders:
+                rec.on_outputs(now_ns, out)
 
     # ------------------------------------------------------------------ reset
     def reset_muscle(self) -> int:
@@ -898,7 +904,8 @@ class MuscleNode(Node):
         return self._mode, self._act_input, self._spindle
 
     def summary(self) -> str:
-        """One line of run statistics: counts, tick interval and tick work (us)."""
+        """One line of run statistics: counts, tick interval, tick jitter (|interval -
+        period| of the ticks, over the last ticks kept) and tick work (us)."""
         def pct(data: deque[int], q: float) -> str:
             if not data:
                 return "nan"
@@ -906,6 +913,8 @@ class MuscleNode(Node):
             return f"{s[min(len(s) - 1, int(q * len(s)))] / 1e3:.1f}"
         iv = self._tick_intervals_ns
         med = f"{statistics.median(iv) / 1e3:.1f}" if iv else "nan"
+        period = self._timer.timer_period_ns
+        jitter = deque(abs(x - period) for x in iv)
         return (f"summary: ticks={self.ticks} steps={self._sched.steps_total} "
                 f"skipped_steps={self._sched.skipped_total} "
                 f"max_steps_per_tick={self.max_steps_per_tick} "
@@ -913,6 +922,8 @@ class MuscleNode(Node):
                 f"rejected_commands={self._cmd.rejected_total} "
                 f"tick_interval_us_median={med} tick_interval_us_p99={pct(iv, 0.99)} "
                 f"tick_interval_us_max={max(iv) / 1e3 if iv else math.nan:.1f} "
+                f"tick_jitter_us_median={pct(jitter, 0.5)} "
+                f"tick_jitter_us_p99={pct(jitter, 0.99)} "
                 f"tick_work_us_median={pct(self._tick_work_ns, 0.5)} "
                 f"tick_work_us_p99={pct(self._tick_work_ns, 0.99)}")
 
