@@ -57,7 +57,10 @@ def test_populations_stay_physical(protocol, which):
         assert np.all(n >= 0.0)
         assert np.all(np.isfinite(n))
         assert np.isfinite(r.force).all() and np.isfinite(r.hs_length).all()
-        # attachment only fills sites that activation and overlap make available
+        # attachment only fills sites that activation and overlap make available; the
+        # slack form attaches at an intermediate length L1 (the zero-force length), which
+        # always lies between the previous and the final length (the final one lies
+        # between L1 and the command), so the overlap bound over that span covers it
         cap = r.f_act[0] * max_overlap_between(model, prev_L[0], r.hs_length[0])
         assert r.f_bound[0] <= max(prev_fb[0], cap) + 1e-12
         assert r.hs_length[0] >= model.params[0].min_length_nm
