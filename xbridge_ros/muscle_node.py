@@ -997,7 +997,7 @@ def main(args: list[str] | None = None) -> int:
 
     # the tick thread needs the GIL within its tick while the executor thread handles a
     # command flood: switch threads every 0.1 ms instead of Python's default 5 ms (at
-    # 20 000 commands/s: about 0.8-0.95 kHz of ticks instead of 0.2-0.8 kHz, measured)
+    # 20 000 commands/s: 0.83-0.94 kHz of ticks, against 0.38-0.79 kHz with 0.5 or 5 ms)
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     return run_node("muscle_node", lambda: MuscleNode(destroy_on_error=False),
                     (NodeStartupError,), args=args,
