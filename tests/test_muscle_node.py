@@ -8,6 +8,7 @@ offline model stepped with the same commands.
 
 from __future__ import annotations
 
+import bisect
 import math
 import re
 import signal
@@ -502,6 +503,42 @@ def test_in_process_tick_thread_error_stops_ticking_and_is_kept(ros_context,
     assert not node._timer.running
     spinner.executor.remove_node(node)
     node.destroy_node()
+
+
+@pytest.mark.ros
+def test_in_process_recorded_commands_precede_the_ticks_that_use_them(ros_context,
+                                                                      spinner) -> None:
+    """While recording, every tick's activation is the last accepted command logged at
+    or before the tick's clock time (or the initial one): the command log stays in
+    cause-and-effect order with the tick records, also under a command stream racing
+    the tick thread."""
+    node = _make_node(ros_context, tick_source="thread")
+    rec = ListRecorder()
+    node.add_recorder(rec)
+    probe = Probe(ros_context, depth=100)
+    spinner.add(node, probe.node)
+    probe.wait_connected()
+    end = time.monotonic() + 1.5
+    i = 0
+    while time.monotonic() < end:
+        i += 1
+        probe.pub_act.publish(probe._Float64(data=(i % 1000) / 1000.0))
+        if i % 20 == 0:
+            time.sleep(0.001)
+    time.sleep(0.05)
+    with node.lock:
+        ticks, commands = list(rec.ticks), list(rec.commands)
+    accepted = [(t, v) for t, topic, v, ok, _ in commands if topic == "activation" and ok]
+    assert len(accepted) > 1000 and len(ticks) > 500
+    times = [t for t, _ in accepted]
+    for tick in ticks:
+        k = bisect.bisect_right(times, tick.clock_ns)
+        expected_act = accepted[k - 1][1] if k else 0.0
+        assert tick.f_act == expected_act, (tick, accepted[max(0, k - 2):k + 2])
+    spinner.executor.remove_node(node)
+    spinner.executor.remove_node(probe.node)
+    node.destroy_node()
+    probe.node.destroy_node()
 
 
 def _wait_for(cond, timeout_s: float = 10.0) -> None:

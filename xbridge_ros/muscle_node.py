@@ -664,6 +664,20 @@ class MuscleNode(Node):
 
     # --------------------------------------------------------------- commands
     def _command(self, topic: str, value: float) -> None:
+        if not self._recorders:
+            self._hold(topic, value)
+            return
+        # while recording, store and record under the lock together, so that no tick
+        # runs between them: the command log stays in cause-and-effect order with the
+        # tick records (a tick that used a command is logged after it)
+        with self._lock:
+            ok, reason = self._hold(topic, value)
+            t_ns = self._clock.now().nanoseconds
+            for r in self._recorders:
+                r.on_command(t_ns, topic, float(value), ok, reason)
+
+    def _hold(self, topic: str, value: float) -> tuple[bool, str]:
+        """Validate and hold one command; (accepted, reason if rejected)."""
         try:
             self._cmd.set(topic, value)
             ok, reason = True, ""
@@ -675,16 +689,12 @@ class MuscleNode(Node):
             self._warn_cmd[topic].report(
                 f"rejected {topic} command: {reason}; keeping the last good value "
                 f"({topic} {held!r}{unit}; {self._cmd.rejected_total} rejected so far)")
-        if self._recorders:
-            with self._lock:  # the recorders also take the tick thread's writes
-                t_ns = self._clock.now().nanoseconds
-                for r in self._recorders:
-                    r.on_command(t_ns, topic, float(value), ok, reason)
+        return ok, reason
 
     def _command_callback(self, topic: str):
-        # Without the lock: holding a value is one dict store (the tick copies the dict,
-        # both atomic under the GIL), and a command flood must not take the lock from
-        # the tick thread message by message; recorders are written under the lock.
+        # Without the lock unless recording: holding a value is one dict store (the tick
+        # copies the dict, both atomic under the GIL), and a command flood must not take
+        # the lock from the tick thread message by message.
         def cb(msg: Float64) -> None:
             self._command(topic, msg.data)
         return cb
@@ -719,6 +729,9 @@ class MuscleNode(Node):
         if self._last_tick_mono is not None:
             self._tick_intervals_ns.append(t_mono - self._last_tick_mono)
         self._last_tick_mono = t_mono
+        # the commands first, then the clock: a command stored after this snapshot is
+        # for the next tick, whose clock reading is later than its arrival
+        cmds = self._cmd.snapshot()
         now_ns = self._now_ns()
         plan = self._sched.plan(now_ns)
         if plan.jumped_back:
@@ -733,7 +746,6 @@ class MuscleNode(Node):
                 f"clock by {self._sched.skipped_total * self._dt_s:.6g} s)")
         if plan.n_steps == 0:
             return
-        cmds = self._cmd.snapshot()
         first = self._steps_since_reset
         dt = self._dt_s
         done, values = 0, ()
@@ -857,6 +869,8 @@ class MuscleNode(Node):
         for p in params:
             if p.name == "publish_rate_hz":
                 self._timer.timer_period_ns = int(round(1e9 / float(p.value)))
+                self._tick_intervals_ns.clear()  # the statistics are per period
+                self._last_tick_mono = None
             elif p.name == "cross_section_area_m2":
                 self._area = float(p.value)
             elif p.name == "max_catchup_steps":
@@ -883,13 +897,23 @@ class MuscleNode(Node):
         return self._cmd.snapshot()
 
     @property
+    def lock(self) -> threading.RLock:
+        """The lock every tick holds: hold it to read :attr:`model` or :attr:`driver`
+        between ticks from another thread. With the tick thread, ticks go on until
+        :meth:`close` or ``destroy_node`` (also when the executor stops spinning the
+        node), so in-process users read the model under this lock."""
+        return self._lock
+
+    @property
     def model(self) -> HalfSarcomere:
-        """The fibre's half-sarcomere model (read it between ticks only)."""
+        """The fibre's half-sarcomere model (read it between ticks only: under
+        :attr:`lock`)."""
         return self._hs if self._hs is not None else self._driver.model
 
     @property
     def driver(self) -> MuscleDriver | None:
-        """The MuscleDriver the node steps (read it between ticks only); None in the plain
+        """The MuscleDriver the node steps (read it between ticks only: under :attr:`lock`);
+        None in the plain
         length mode (length, direct, no spindle), which steps :attr:`model` directly."""
         return self._driver
 
@@ -904,17 +928,19 @@ class MuscleNode(Node):
         return self._mode, self._act_input, self._spindle
 
     def summary(self) -> str:
-        """One line of run statistics: counts, tick interval, tick jitter (|interval -
-        period| of the ticks, over the last ticks kept) and tick work (us)."""
-        def pct(data: deque[int], q: float) -> str:
+        """One line of run statistics: counts, and over the last ticks kept (since the
+        last ``publish_rate_hz`` change) tick interval, tick jitter (|interval -
+        period|) and tick work, us. Safe to call while the node ticks."""
+        def pct(data: list[int], q: float) -> str:
             if not data:
                 return "nan"
             s = sorted(data)
             return f"{s[min(len(s) - 1, int(q * len(s)))] / 1e3:.1f}"
-        iv = self._tick_intervals_ns
+        # copies first (one C call each): the tick thread may append meanwhile
+        iv, work = list(self._tick_intervals_ns), list(self._tick_work_ns)
         med = f"{statistics.median(iv) / 1e3:.1f}" if iv else "nan"
         period = self._timer.timer_period_ns
-        jitter = deque(abs(x - period) for x in iv)
+        jitter = [abs(x - period) for x in iv]
         return (f"summary: ticks={self.ticks} steps={self._sched.steps_total} "
                 f"skipped_steps={self._sched.skipped_total} "
                 f"max_steps_per_tick={self.max_steps_per_tick} "
@@ -924,8 +950,8 @@ class MuscleNode(Node):
                 f"tick_interval_us_max={max(iv) / 1e3 if iv else math.nan:.1f} "
                 f"tick_jitter_us_median={pct(jitter, 0.5)} "
                 f"tick_jitter_us_p99={pct(jitter, 0.99)} "
-                f"tick_work_us_median={pct(self._tick_work_ns, 0.5)} "
-                f"tick_work_us_p99={pct(self._tick_work_ns, 0.99)}")
+                f"tick_work_us_median={pct(work, 0.5)} "
+                f"tick_work_us_p99={pct(work, 0.99)}")
 
     def destroy_node(self) -> None:
         """Stop the tick thread (it publishes), then destroy the node's entities."""

@@ -86,6 +86,8 @@ def run_node(label: str, factory: Callable[[], T],
         return 0
     if stopped_during_startup is not None and stop.is_set():
         print(f"[{label}] {stopped_during_startup}", file=sys.stderr)
+        if on_exit is not None:
+            on_exit(obj)  # e.g. finish a recording opened at start-up
         destroy(obj)
         rclpy.try_shutdown()
         return 0

@@ -51,6 +51,10 @@ class TickPlan:
     jumped_back: bool = False
 
 
+#: TickPlan(n) for small n, shared by every tick that runs n steps and skips none.
+_PLANS = tuple(TickPlan(n) for n in range(16))
+
+
 @dataclass(frozen=True)
 class TickRecord:
     """The steps one tick applied, enough to replay them exactly.
@@ -156,6 +160,8 @@ class StepScheduler:
         self.consumed += due
         self.skipped_total += skipped
         self.steps_total += run
+        if skipped == 0 and run < len(_PLANS):
+            return _PLANS[run]  # the common plans, built once (a TickPlan is immutable)
         return TickPlan(run, skipped=skipped)
 
 

@@ -85,7 +85,10 @@ class WallTicker:
         self._thread.start()
 
     def cancel(self) -> None:
-        """Stop ticking and wait for the thread (idempotent; safe from the callback)."""
+        """Stop ticking and wait for the thread (idempotent; safe from the callback).
+
+        Do not call it from another thread while holding the lock: the join would wait
+        for a tick that waits for the lock."""
         self._stop.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join()
