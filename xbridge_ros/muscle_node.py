@@ -977,9 +977,12 @@ class MuscleNode(Node):
               file=sys.stderr, flush=True)
 
 
-#: Longest time the spin loop blocks without checking for a stop signal, s (steady clock,
-#: so that a node under sim time with a stopped /clock still exits promptly).
-STOP_POLL_S = 0.1
+#: Longest time the spin loop blocks without checking its stop conditions, s (steady
+#: clock, so that a node under sim time with a stopped /clock is still woken). A stop
+#: signal wakes the loop at once (node_process); a tick error is seen within this time.
+#: Long, because every wake-up of the executor holds the interpreter lock for a while,
+#: which the tick thread then waits for (10 wake-ups/s doubled the tick jitter p99).
+STOP_POLL_S = 1.0
 #: The muscle_node process's GIL switch interval, s (Python's default is 0.005).
 SWITCH_INTERVAL_S = 0.0001
 
@@ -1005,8 +1008,8 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``muscle_node``: spin until SIGINT/SIGTERM; 0 on a clean exit.
 
     The process's own handlers (installed before rclpy initialises, so a signal
-    during start-up is not lost) only set a flag; the spin loop sees it within
-    STOP_POLL_S, then closes the node (recorder hook), destroys it and shuts
+    during start-up is not lost) only set a flag; the signal also wakes the executor,
+    so the spin loop sees it at once, then closes the node (recorder hook), destroys it and shuts
     rclpy down. A second signal while stopping exits at once. The shell is
     :func:`xbridge_ros.node_process.run_node`.
     """

@@ -3,8 +3,11 @@
 :func:`run_node` installs SIGINT/SIGTERM handlers that only set a stop flag (a second
 signal raises KeyboardInterrupt, so a stuck shutdown can still be interrupted),
 initialises rclpy without its own signal handlers, constructs the node, spins it until
-the flag is set (checked at least every ``poll_s`` seconds of wall time) or a loop
-condition ends, and shuts down cleanly. Exit codes: 0 for a clean exit or a stop signal,
+the flag is set or a loop condition ends (checked after every executor wake-up, and at
+least every ``poll_s`` seconds of wall time), and shuts down cleanly. A signal wakes the
+executor at once (:class:`_SignalWaker`), so ``poll_s`` can be long: the executor of a
+node that ticks on a thread of its own then rarely takes the interpreter lock from it.
+Exit codes: 0 for a clean exit or a stop signal,
 2 for malformed ``--ros-args`` or a start-up error (one line on stderr, no traceback).
 
 rclpy is imported inside :func:`run_node`, so importing this module needs no ROS.
@@ -92,7 +95,9 @@ def run_node(label: str, factory: Callable[[], T],
         rclpy.try_shutdown()
         return 0
     executor = make_executor(obj)
-    executor.add_node(ros_node(obj))
+    node = ros_node(obj)
+    executor.add_node(node)
+    waker = _SignalWaker.start(executor)
     try:
         while (not stop.is_set() and (keep_spinning is None or keep_spinning(obj))
                and rclpy.ok()):
@@ -102,6 +107,8 @@ def run_node(label: str, factory: Callable[[], T],
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if waker is not None:
+            waker.close()
         if on_exit is not None:
             on_exit(obj)  # recordings are closed and summaries printed here
         # the DDS teardown below can deadlock in Fast DDS; it must not keep the process
@@ -113,6 +120,57 @@ def run_node(label: str, factory: Callable[[], T],
         rclpy.try_shutdown()
         watchdog.cancel()
     return 0
+
+
+class _SignalWaker:
+    """Wakes the spin loop when SIGINT/SIGTERM arrives.
+
+    The main thread spends its time inside ``rcl_wait`` without the GIL, where Python
+    signal handlers cannot run. CPython's C-level handler still writes the signal number
+    to the wakeup fd (``signal.set_wakeup_fd``); a thread blocked reading it gives the
+    executor an empty task (``create_task`` is thread-safe and makes ``spin_once``
+    return, with the SingleThreadedExecutor and the EventsExecutor alike; ``wake()``
+    does not), and the Python handler runs at once. Use :meth:`start` (None where it
+    cannot be installed: not the main thread).
+    """
+
+    def __init__(self, executor: Any) -> None:
+        self._r, self._w = os.pipe()
+        os.set_blocking(self._w, False)
+        self._executor = executor
+        self._old_fd = signal.set_wakeup_fd(self._w, warn_on_full_buffer=False)
+        self._thread = threading.Thread(target=self._run, name="signal_waker", daemon=True)
+        self._thread.start()
+
+    @classmethod
+    def start(cls, executor: Any) -> _SignalWaker | None:
+        if threading.current_thread() is not threading.main_thread():
+            return None
+        return cls(executor)
+
+    def _run(self) -> None:
+        while True:
+            try:
+                data = os.read(self._r, 64)
+            except OSError:
+                return
+            if not data:  # close(): the write end is gone
+                return
+            try:
+                self._executor.create_task(_nothing)
+            except Exception:  # the executor is shutting down: nothing left to wake
+                return
+
+    def close(self) -> None:
+        """Restore the previous wakeup fd and end the thread (main thread)."""
+        signal.set_wakeup_fd(self._old_fd)
+        os.close(self._w)
+        self._thread.join(timeout=1.0)
+        os.close(self._r)
+
+
+def _nothing() -> None:
+    """The task that wakes the executor."""
 
 
 #: Longest time the ROS/DDS teardown may take after a clean stop before the process
