@@ -18,6 +18,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import import_ros, installed_executable
 
@@ -48,6 +49,29 @@ def test_scheduler_counts_steps_from_the_first_nonzero_reading() -> None:
         total += s.plan(t).n_steps
         assert total == math.floor((t - 5 * 10**9) / 100_000)
     assert s.skipped_total == 0
+
+
+def test_scheduler_anchor_offset_keeps_one_step_per_jittery_tick() -> None:
+    """Ticks every dt with +-0.4 dt of jitter: anchored on the first reading, many ticks
+    run no step (and the next two); anchored half a step earlier, every tick runs one."""
+    rng = np.random.default_rng(3)
+    dt_ns = MS
+    jitter = rng.uniform(-0.4, 0.4, 2000) * dt_ns
+    jitter[0] = 0.0
+    times = [10**9 + k * dt_ns + int(j) for k, j in enumerate(jitter)]
+    counts = {}
+    for offset in (0, dt_ns // 2):
+        s = StepScheduler(0.001, 1000, anchor_offset_ns=offset)
+        counts[offset] = [s.plan(t).n_steps for t in times][1:]
+        # the total still follows the (offset) anchor exactly
+        assert sum(counts[offset]) == math.floor((times[-1] - s.t0_ns) / dt_ns + 1e-9)
+    assert counts[0].count(0) > 500
+    assert set(counts[dt_ns // 2]) == {1}
+    s = StepScheduler(0.001, 1000, anchor_offset_ns=dt_ns // 2)
+    s.reset(5 * 10**9)
+    assert s.t0_ns == 5 * 10**9 - dt_ns // 2 and s.plan(5 * 10**9 + dt_ns).n_steps == 1
+    with pytest.raises(ValueError):
+        StepScheduler(0.001, 5, anchor_offset_ns=-1)
 
 
 def test_scheduler_bounds_catch_up_and_reports_skipped_steps() -> None:

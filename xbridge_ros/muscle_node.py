@@ -376,7 +376,11 @@ class MuscleNode(Node):
         self._hs: HalfSarcomere | None = None
         if is_plain_length_mode(self._config):
             self._hs, self._driver = self._driver.model, None
-        self._sched = StepScheduler(self._dt_s, v["max_catchup_steps"])
+        # on the wall clock the anchor lies half a step before the first tick (see
+        # StepScheduler): tick jitter below half a step then changes no step count
+        self._sched = StepScheduler(
+            self._dt_s, v["max_catchup_steps"],
+            anchor_offset_ns=0 if self._use_sim_time() else int(round(self._dt_s * 5e8)))
 
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(v["qos_depth"]),
                          reliability=_RELIABILITY[v["qos_reliability"]],

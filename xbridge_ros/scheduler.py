@@ -11,8 +11,10 @@ counting what it suppressed;
 Times are integer nanoseconds of whatever clock the caller uses (the node's
 clock: wall time, or ``/clock`` under ``use_sim_time``); ``dt_s`` is in seconds.
 
-Scheduling rule (``StepScheduler.plan``): the first non-zero clock reading
-``t0`` anchors the schedule (that tick runs no step). At clock time ``t`` the
+Scheduling rule (``StepScheduler.plan``): the first non-zero clock reading, less
+``anchor_offset_ns``, is the anchor ``t0`` (that tick runs no step; the node offsets
+the anchor by half a step on the wall clock, so that tick jitter of up to half a step
+changes no tick's step count; under sim time the offset is 0). At clock time ``t`` the
 number of steps that should have run since the anchor is
 ``target = floor((t - t0) / dt + 1e-9)``; the tick runs
 ``target - consumed`` steps, where ``consumed`` counts the steps run and skipped
@@ -92,11 +94,20 @@ class StepScheduler:
     Args:
         dt_s: model time step, s (> 0).
         max_catchup_steps: the most steps one tick may run (>= 1).
+        anchor_offset_ns: the anchor lies this long before the reading that anchors,
+            ns (>= 0). With ticks every dt on a clock of arbitrary phase, dt / 2 puts
+            the step boundaries midway between ticks, so that a tick that comes a
+            little early or late still runs its one step (with 0, a tick a hair early
+            runs none and publishes nothing, and the next runs two).
     """
 
-    def __init__(self, dt_s: float, max_catchup_steps: int) -> None:
+    def __init__(self, dt_s: float, max_catchup_steps: int,
+                 anchor_offset_ns: int = 0) -> None:
         if not (math.isfinite(dt_s) and dt_s > 0):
             raise ValueError(f"dt_s={dt_s!r} must be a finite time step > 0 s")
+        if int(anchor_offset_ns) < 0:
+            raise ValueError(f"anchor_offset_ns={anchor_offset_ns!r} must be >= 0")
+        self.anchor_offset_ns = int(anchor_offset_ns)
         self.dt_s = float(dt_s)
         self.max_catchup_steps = self._check_bound(max_catchup_steps)
         self.skipped_total = 0
@@ -120,7 +131,7 @@ class StepScheduler:
         self.consumed = 0
         self._last_ns: int | None = None
         if now_ns:
-            self.t0_ns = int(now_ns)
+            self.t0_ns = int(now_ns) - self.anchor_offset_ns
             self._last_ns = int(now_ns)
 
     @property
@@ -144,11 +155,13 @@ class StepScheduler:
         if now_ns == 0 and self.t0_ns is None:
             return TickPlan(0)
         if self.t0_ns is None:
-            self.t0_ns = self._last_ns = now_ns
+            self._last_ns = now_ns
+            self.t0_ns = now_ns - self.anchor_offset_ns
             return TickPlan(0, anchored=True)
         if self._last_ns is not None and now_ns < self._last_ns:
             self.clock_jumps_back += 1
-            self.t0_ns = self._last_ns = now_ns
+            self._last_ns = now_ns
+            self.t0_ns = now_ns - self.anchor_offset_ns
             self.consumed = 0
             return TickPlan(0, anchored=True, jumped_back=True)
         self._last_ns = now_ns
