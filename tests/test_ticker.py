@@ -60,6 +60,33 @@ def test_holding_the_lock_delays_ticks_and_the_period_can_change() -> None:
     t.cancel()  # idempotent
 
 
+def test_a_tick_over_a_period_late_keeps_the_grid_phase() -> None:
+    """A tick that overruns by 2.5 periods: the missed ticks are not fired and the
+    later ticks come back to the original grid (restarting the grid at the late tick
+    would shift them by half a period)."""
+    period_ns = 4_000_000
+    stamps: list[int] = []
+
+    def tick() -> None:
+        stamps.append(time.monotonic_ns())
+        if len(stamps) == 20:
+            time.sleep(2.5 * period_ns / 1e9)
+
+    t = WallTicker(period_ns, tick, threading.Lock())
+    t.start()
+    _wait(lambda: len(stamps) >= 45)
+    t.cancel()
+    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+    assert max(gaps[19:21]) > 2.4 * period_ns  # the overrun is there, nothing fired twice
+
+    def phase(ts: list[int]) -> float:  # median phase on the grid of stamps[0], ns
+        return sorted((x - stamps[0]) % period_ns for x in ts)[len(ts) // 2]
+
+    before, after = phase(stamps[1:19]), phase(stamps[25:45])
+    shift = min(abs(after - before), period_ns - abs(after - before))
+    assert shift < 0.25 * period_ns, (before, after)
+
+
 def test_an_exception_stops_ticking_and_is_reported() -> None:
     seen: list[BaseException] = []
 

@@ -813,9 +813,11 @@ class MuscleNode(Node):
         """Back to the initial state: model at rest (spindle settled again), initial
         commands, schedule re-anchored.
 
-        Returns the node clock time (ns) at which the schedule is re-anchored, read after
-        the reset work (0 under sim time before the first ``/clock``: then the next tick
-        anchors).
+        Returns the node clock time (ns) of the reset, read after the reset work. Under
+        sim time the schedule is re-anchored at that time (0 before the first ``/clock``:
+        then the next tick anchors); on the wall clock the next tick anchors it (half a
+        step before that tick, see StepScheduler), so that the ticks keep their place
+        midway between step boundaries.
         """
         with self._lock:
             if self._hs is not None:
@@ -825,7 +827,7 @@ class MuscleNode(Node):
             self._steps_since_reset = 0
             self._cmd.reset()
             now_ns = self._clock.now().nanoseconds
-            self._sched.reset(now_ns)
+            self._sched.reset(now_ns if self._use_sim_time() else None)
             self._pending_reset = 1
             return now_ns
 

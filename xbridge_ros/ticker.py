@@ -8,8 +8,9 @@ wakes for commands and services. The callback runs under a lock the owner shares
 its other callbacks, so ticks and commands never interleave.
 
 Deadlines lie on the grid ``start + k * period_ns``. A tick that wakes more than one
-period late does not fire the missed ticks: the grid restarts at the late wake-up (the
-owner's step schedule, which reads its own clock, makes up the model time).
+period late does not fire the missed ticks; the ticks after it stay on the grid (the
+owner's step schedule, which reads its own clock, makes up the model time). Keeping the
+grid's phase matters: the muscle node places its step boundaries midway between ticks.
 """
 
 from __future__ import annotations
@@ -101,8 +102,8 @@ class WallTicker:
             period = self.timer_period_ns
             deadline += period
             now = mono()
-            if now - deadline > period:  # woke over a period late: restart the grid here
-                deadline = now
+            if now - deadline > period:  # over a period late: skip the missed ticks
+                deadline += (now - deadline) // period * period
             while (delay := deadline - now) > 0:
                 sleep(min(delay * 1e-9, MAX_SLEEP_S))
                 if stop.is_set():
