@@ -25,7 +25,7 @@ and no skipped steps). ``--flood HZ`` adds a separate process that floods
 ``length_cmd`` at about HZ messages/s.
 
 Usage: ``source scripts/env.sh; python benchmarks/bench_node.py [--window 3]
-[--rates 1000,2000,...] [--tick-source auto] [--executor single_threaded]
+[--rates 1000,2000,...] [--tick-source auto] [--executor auto]
 [--repeat 3] [--no-compare] [--flood 20000]``
 """
 
@@ -81,7 +81,7 @@ def pct(data: list[float], q: float) -> float:
 
 
 def run(rate: float, window: float, flood: float, exe: str,
-        executor: str = "single_threaded", tick_source: str = "auto",
+        executor: str = "auto", tick_source: str = "auto",
         subscribe_all: bool = False) -> dict:
     """One measurement at tick rate ``rate`` Hz; returns the figures."""
     dt = 1.0 / rate
@@ -189,9 +189,9 @@ def main() -> int:
     ap.add_argument("--window", type=float, default=3.0, help="measurement window, s")
     ap.add_argument("--rates", default="1000,2000,3000,4000,5000,7000,10000",
                     help="tick rates to try after 1 kHz, Hz")
-    ap.add_argument("--executor", default="single_threaded",
+    ap.add_argument("--executor", default="auto",
                     help="muscle_node's executor parameter for the rate sweep: "
-                         "single_threaded | events")
+                         "auto | single_threaded | events")
     ap.add_argument("--tick-source", default="auto",
                     help="muscle_node's tick_source parameter for the rate sweep: "
                          "auto | thread | timer")
@@ -214,7 +214,7 @@ def main() -> int:
               "(baseline: timer/single_threaded):")
         configs = (("timer", "single_threaded", False), ("timer", "events", False),
                    ("thread", "single_threaded", False), ("thread", "events", False),
-                   ("thread", "single_threaded", True))
+                   ("thread", "events", True))
         reps = []
         for _ in range(a.repeat):
             rows = [run(1000.0, a.window, a.flood, exe, ex, src, every)

@@ -17,7 +17,7 @@
     length_cmd_min_nm: 500.0    # accepted length command range, nm
     length_cmd_max_nm: 2500.0
     record_path: ""             # recording output; "" = off (read-only)
-    executor: single_threaded   # or events (rclpy's EventsExecutor; wall clock only) (read-only)
+    executor: auto              # events (wall clock) / single_threaded (sim time) | single_threaded | events (read-only)
     tick_source: auto           # thread (own wall-clock thread, least CPU) | timer (rclpy timer) | auto (read-only)
     use_sim_time: false         # true: model time follows /clock
     # ---- modes (docs/muscle_node.md "Modes"; all read-only)

@@ -98,7 +98,7 @@ from .ticker import WallTicker
 
 NODE_NAME = "muscle"
 #: Values of the ``executor`` parameter.
-EXECUTORS = ("single_threaded", "events")
+EXECUTORS = ("auto", "single_threaded", "events")
 #: Values of the ``tick_source`` parameter.
 TICK_SOURCES = ("auto", "thread", "timer")
 #: Minimum time between two warnings of the same kind, s.
@@ -176,10 +176,11 @@ PARAMETERS: dict[str, tuple[Any, str, list | None, bool, str]] = {
     "record_path": ("", "MCAP recording (*.mcap file, else a rosbag2 directory) made from "
                     "start-up; empty = record only on ~/record (then to <cwd>/<node>_<UTC "
                     "time>.mcap)", None, True, "path or empty"),
-    "executor": ("single_threaded", "rclpy executor of the muscle_node process: "
-                 "single_threaded (SingleThreadedExecutor) or events (rclpy's experimental "
-                 "EventsExecutor: about a third of the CPU per tick; wall clock only, "
-                 "refused under use_sim_time)", None, True, " | ".join(EXECUTORS)),
+    "executor": ("auto", "rclpy executor of the muscle_node process: single_threaded "
+                 "(SingleThreadedExecutor), events (rclpy's experimental EventsExecutor: "
+                 "takes commands in C++ at a fraction of the CPU; wall clock only, refused "
+                 "under use_sim_time) or auto (events on the wall clock, single_threaded "
+                 "under use_sim_time)", None, True, " | ".join(EXECUTORS)),
     "tick_source": ("auto", "what drives the ticks: thread (a thread of the node's own "
                     "sleeping to each wall-clock deadline: the least CPU), timer (an rclpy "
                     "timer on the node clock) or auto (thread on the wall clock, timer "
@@ -336,8 +337,14 @@ class MuscleNode(Node):
         if v["executor"] == "events" and self._use_sim_time():
             raise NodeStartupError("parameter executor='events' works on the wall clock "
                                    "only; use single_threaded with use_sim_time")
-        #: The ``executor`` parameter (read by :func:`main`).
+        #: The executor :func:`main` spins the node with: ``single_threaded`` or
+        #: ``events`` (``auto`` resolved: events on the wall clock, where the tick thread
+        #: then shares the interpreter with an executor that takes each command in C++;
+        #: with the SingleThreadedExecutor a 1 kHz command stream costs ~0.15 ms of
+        #: Python per message and doubles the tick jitter).
         self.executor_kind = str(v["executor"])
+        if self.executor_kind == "auto":
+            self.executor_kind = "single_threaded" if self._use_sim_time() else "events"
         if v["tick_source"] not in TICK_SOURCES:
             raise NodeStartupError(f"parameter tick_source={v['tick_source']!r} must be one "
                                    f"of {', '.join(TICK_SOURCES)}")
@@ -994,14 +1001,14 @@ SWITCH_INTERVAL_S = 0.0001
 
 
 def make_executor(kind: str = "single_threaded") -> Any:
-    """The executor of the ``muscle_node`` process (parameter ``executor``).
+    """The executor of the ``muscle_node`` process (``MuscleNode.executor_kind``, from the
+    parameter ``executor``).
 
-    ``single_threaded`` (default): a SingleThreadedExecutor; command callbacks are
-    trivial, so one thread keeps up with a command flood (the DDS history of
-    ``qos_depth`` keeps the newest messages) and no locking is needed. Its per-wake-up
-    cost dominates the node's CPU at 1 kHz (an empty 1 kHz rclpy timer alone takes about
-    35 % of a core here). ``events``: rclpy's experimental EventsExecutor, which does the
-    waiting in C++ (about a third of that CPU); wall clock only.
+    ``single_threaded``: a SingleThreadedExecutor (under sim time, and on request); its
+    Python wait-set handling costs about 0.15 ms per wake-up (an empty 1 kHz rclpy timer
+    alone takes about 35 % of a core here). ``events`` (the default on the wall clock):
+    rclpy's experimental EventsExecutor, which waits and takes messages in C++; wall
+    clock only.
     """
     if kind == "events":
         from rclpy.experimental import EventsExecutor
