@@ -43,3 +43,42 @@ def test_a_signal_wakes_a_long_spin_once(ros_context, kind) -> None:
         node.destroy_node()
     assert seen == [signal.SIGUSR1]
     assert waited < 2.0, f"the spin only returned after {waited:.2f} s"
+
+
+STUCK_SCRIPT = """
+import os, signal, sys, threading, time
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from xbridge_ros import node_process as npc
+npc.TEARDOWN_TIMEOUT_S, npc.STUCK_DUMP_S = 3.0, 1.0
+class Obj:
+    pass
+def factory():
+    o = Obj()
+    o.node = rclpy.create_node("stuck_probe")
+    return o
+threading.Timer(1.0, os.kill, args=(os.getpid(), signal.SIGINT)).start()
+sys.exit(npc.run_node("stuck", factory, (), ros_node=lambda o: o.node,
+                      make_executor=lambda o: SingleThreadedExecutor(),
+                      destroy=lambda o: o.node.destroy_node(),
+                      on_exit=lambda o: time.sleep(60)))
+"""
+
+
+@pytest.mark.ros
+def test_a_stuck_shutdown_dumps_the_stacks_and_exits_1(ros_domain) -> None:
+    """on_exit hangs: the stacks of all threads go to stderr, and the watchdog ends the
+    process with status 1 (its recordings were not finished) instead of hanging."""
+    import subprocess
+    import sys
+
+    import_ros("rclpy")
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-c", STUCK_SCRIPT], capture_output=True,
+                       text=True, timeout=30)
+    took = time.monotonic() - t0
+    assert r.returncode == 1, r.stderr
+    assert "[stuck] error: shutdown stuck" in r.stderr
+    assert "most recent call first" in r.stderr  # faulthandler's dump of the threads
+    assert "<lambda>" in r.stderr  # the dumped stack shows where on_exit hangs
+    assert took < 20

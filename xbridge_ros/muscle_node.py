@@ -970,7 +970,7 @@ class MuscleNode(Node):
         """Stop the tick thread (it publishes), then destroy the node's entities."""
         timer = getattr(self, "_timer", None)
         if isinstance(timer, WallTicker):
-            timer.cancel()
+            timer.cancel(timeout_s=CLOSE_TIMEOUT_S)
         super().destroy_node()
 
     def close(self) -> None:
@@ -978,14 +978,26 @@ class MuscleNode(Node):
         if self._closed:
             return
         self._closed = True
-        self._timer.cancel()  # the tick thread is joined (outside the lock it takes)
-        with self._lock:
+        if isinstance(self._timer, WallTicker):
+            # joined outside the lock it takes; bounded, so that a tick stuck in the
+            # middleware cannot keep the recordings from being closed
+            if not self._timer.cancel(timeout_s=CLOSE_TIMEOUT_S):
+                print(f"[muscle_node] the tick thread did not stop within "
+                      f"{CLOSE_TIMEOUT_S:g} s; closing the recordings anyway",
+                      file=sys.stderr, flush=True)
+        else:
+            self._timer.cancel()
+        locked = self._lock.acquire(timeout=CLOSE_TIMEOUT_S)
+        try:
             for r in self._recorders:
                 try:
                     r.close()
                 except Exception as exc:  # a failing recorder must not block shutdown
                     print(f"[muscle_node] closing a recorder failed: {exc!r}",
                           file=sys.stderr)
+        finally:
+            if locked:
+                self._lock.release()
         print(f"[muscle_node] {self.get_fully_qualified_name()} {self.summary()}",
               file=sys.stderr, flush=True)
 
@@ -996,6 +1008,8 @@ class MuscleNode(Node):
 #: Long, because every wake-up of the executor holds the interpreter lock for a while,
 #: which the tick thread then waits for (10 wake-ups/s doubled the tick jitter p99).
 STOP_POLL_S = 1.0
+#: Longest wait of :meth:`MuscleNode.close` for the tick thread and for the lock, s.
+CLOSE_TIMEOUT_S = 2.0
 #: The muscle_node process's GIL switch interval, s (Python's default is 0.005).
 SWITCH_INTERVAL_S = 0.0001
 

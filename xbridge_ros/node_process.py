@@ -15,6 +15,7 @@ rclpy is imported inside :func:`run_node`, so importing this module needs no ROS
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -107,18 +108,26 @@ def run_node(label: str, factory: Callable[[], T],
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # A stuck shutdown must not keep the process: if it takes longer than
+        # STUCK_DUMP_S, every thread's Python stack goes to stderr (to find the cause);
+        # after TEARDOWN_TIMEOUT_S the process exits anyway, with 0 if on_exit (the
+        # process's own work: recordings, summary) finished, else 1. The DDS teardown
+        # below can deadlock inside Fast DDS.
+        exit_done = threading.Event()
+        faulthandler.dump_traceback_later(STUCK_DUMP_S, exit=False)
+        watchdog = threading.Timer(TEARDOWN_TIMEOUT_S, _stuck_exit, args=(label, exit_done))
+        watchdog.daemon = True
+        watchdog.start()
         if waker is not None:
             waker.close()
         if on_exit is not None:
             on_exit(obj)  # recordings are closed and summaries printed here
-        # the DDS teardown below can deadlock in Fast DDS; it must not keep the process
-        watchdog = threading.Timer(TEARDOWN_TIMEOUT_S, _exit_now, args=(0,))
-        watchdog.daemon = True
-        watchdog.start()
+        exit_done.set()
         executor.shutdown(timeout_sec=1.0)
         destroy(obj)
         rclpy.try_shutdown()
         watchdog.cancel()
+        faulthandler.cancel_dump_traceback_later()
     return 0
 
 
@@ -173,9 +182,19 @@ def _nothing() -> None:
     """The task that wakes the executor."""
 
 
-#: Longest time the ROS/DDS teardown may take after a clean stop before the process
-#: exits anyway, s (everything of the process's own has been written by then).
+#: Longest time the shutdown (on_exit, then the ROS/DDS teardown) may take after the spin
+#: loop ends before the process exits anyway, s.
 TEARDOWN_TIMEOUT_S = 10.0
+#: Shutdown time after which the Python stacks of all threads are written to stderr, s.
+STUCK_DUMP_S = 5.0
+
+
+def _stuck_exit(label: str, exit_done: threading.Event) -> None:
+    """The shutdown watchdog fired: exit 0 if only the DDS teardown hung, else 1."""
+    if not exit_done.is_set():
+        print(f"[{label}] error: shutdown stuck for {TEARDOWN_TIMEOUT_S:g} s before its "
+              "recordings and summary were done; exiting", file=sys.stderr)
+    _exit_now(0 if exit_done.is_set() else 1)
 
 
 def _exit_now(status: int) -> None:

@@ -85,14 +85,17 @@ class WallTicker:
         """Start ticking; the first tick is one period from now."""
         self._thread.start()
 
-    def cancel(self) -> None:
-        """Stop ticking and wait for the thread (idempotent; safe from the callback).
+    def cancel(self, timeout_s: float | None = None) -> bool:
+        """Stop ticking and wait for the thread, at most ``timeout_s`` seconds (None: no
+        limit); True once it has stopped (idempotent; safe from the callback, which
+        returns False as its own thread is still running).
 
-        Do not call it from another thread while holding the lock: the join would wait
-        for a tick that waits for the lock."""
+        Do not call it from another thread while holding the lock without a timeout:
+        the join would wait for a tick that waits for the lock."""
         self._stop.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
-            self._thread.join()
+            self._thread.join(timeout_s)
+        return not self._thread.is_alive()
 
     def _run(self) -> None:
         set_thread_timer_slack(TIMER_SLACK_NS)
