@@ -50,7 +50,7 @@ import os, signal, sys, threading, time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from xbridge_ros import node_process as npc
-npc.TEARDOWN_TIMEOUT_S, npc.STUCK_DUMP_S = 3.0, 1.0
+npc.TEARDOWN_TIMEOUT_S, npc.STUCK_EXIT_S = 2.0, 30.0
 class Obj:
     pass
 def factory():
@@ -65,20 +65,33 @@ sys.exit(npc.run_node("stuck", factory, (), ros_node=lambda o: o.node,
 """
 
 
+HELD_GIL_SCRIPT = STUCK_SCRIPT.replace(
+    "npc.TEARDOWN_TIMEOUT_S, npc.STUCK_EXIT_S = 2.0, 30.0",
+    "npc.TEARDOWN_TIMEOUT_S, npc.STUCK_EXIT_S = 30.0, 2.0").replace(
+    "on_exit=lambda o: time.sleep(60)",
+    # a C call that blocks holding the GIL: no Python thread (the watchdog) can run
+    "on_exit=lambda o: __import__('ctypes').PyDLL(None).sleep(60)")  # PyDLL keeps the GIL
+
+
 @pytest.mark.ros
-def test_a_stuck_shutdown_dumps_the_stacks_and_exits_1(ros_domain) -> None:
-    """on_exit hangs: the stacks of all threads go to stderr, and the watchdog ends the
-    process with status 1 (its recordings were not finished) instead of hanging."""
+@pytest.mark.parametrize("script", ["stuck", "held_gil"])
+def test_a_stuck_shutdown_dumps_the_stacks_and_exits_1(ros_domain, script) -> None:
+    """on_exit hangs: the watchdog ends the process with status 1 (its recordings were
+    not finished) instead of hanging; with the GIL held by a blocked C call,
+    faulthandler's C-level timer dumps the stacks and exits 1."""
     import subprocess
     import sys
 
     import_ros("rclpy")
     t0 = time.monotonic()
-    r = subprocess.run([sys.executable, "-c", STUCK_SCRIPT], capture_output=True,
-                       text=True, timeout=30)
+    code = STUCK_SCRIPT if script == "stuck" else HELD_GIL_SCRIPT
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                       text=True, timeout=40)
     took = time.monotonic() - t0
     assert r.returncode == 1, r.stderr
-    assert "[stuck] error: shutdown stuck" in r.stderr
-    assert "most recent call first" in r.stderr  # faulthandler's dump of the threads
-    assert "<lambda>" in r.stderr  # the dumped stack shows where on_exit hangs
-    assert took < 20
+    if script == "stuck":
+        assert "[stuck] error: shutdown stuck" in r.stderr
+    else:
+        assert "most recent call first" in r.stderr  # faulthandler's dump of the threads
+        assert "<lambda>" in r.stderr  # the dumped stack shows where on_exit hangs
+    assert took < 25

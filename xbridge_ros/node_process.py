@@ -108,13 +108,15 @@ def run_node(label: str, factory: Callable[[], T],
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        # A stuck shutdown must not keep the process: if it takes longer than
-        # STUCK_DUMP_S, every thread's Python stack goes to stderr (to find the cause);
-        # after TEARDOWN_TIMEOUT_S the process exits anyway, with 0 if on_exit (the
-        # process's own work: recordings, summary) finished, else 1. The DDS teardown
-        # below can deadlock inside Fast DDS.
+        # A stuck shutdown must not keep the process. After TEARDOWN_TIMEOUT_S a watchdog
+        # thread exits with 0 if on_exit (the process's own work: recordings, summary)
+        # finished, else 1 (the DDS teardown below can deadlock inside Fast DDS). If no
+        # Python thread can run any more (a thread blocked in C holding the GIL, seen
+        # once when a sibling process was SIGKILLed at the same moment), faulthandler's
+        # C-level timer writes every thread's stack to stderr and exits with 1 after
+        # STUCK_EXIT_S.
         exit_done = threading.Event()
-        faulthandler.dump_traceback_later(STUCK_DUMP_S, exit=False)
+        faulthandler.dump_traceback_later(STUCK_EXIT_S, exit=True)
         watchdog = threading.Timer(TEARDOWN_TIMEOUT_S, _stuck_exit, args=(label, exit_done))
         watchdog.daemon = True
         watchdog.start()
@@ -185,8 +187,9 @@ def _nothing() -> None:
 #: Longest time the shutdown (on_exit, then the ROS/DDS teardown) may take after the spin
 #: loop ends before the process exits anyway, s.
 TEARDOWN_TIMEOUT_S = 10.0
-#: Shutdown time after which the Python stacks of all threads are written to stderr, s.
-STUCK_DUMP_S = 5.0
+#: Shutdown time after which the Python stacks of all threads are written to stderr and
+#: the process exits with 1 even if no Python thread can run, s (> TEARDOWN_TIMEOUT_S).
+STUCK_EXIT_S = 12.0
 
 
 def _stuck_exit(label: str, exit_done: threading.Event) -> None:
