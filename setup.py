@@ -58,9 +58,9 @@ setup(
     zip_safe=True,
     entry_points={
         "console_scripts": [
-            "muscle_node = xbridge_ros.muscle_node:main",
-            "protocol_player = xbridge_ros.protocol_player:main",
-            "xbridge = xbridge_ros.cli:main",
+            "muscle_node = xbridge_ros.ros.muscle_node:main",
+            "protocol_player = xbridge_ros.ros.protocol_player:main",
+            "xbridge = xbridge_ros.cli.main:main",
         ],
     },
 )

@@ -2,7 +2,7 @@
 
 Makes a 60 s recording at dt = 1 ms with one tick per step (60 000 ticks, the way
 muscle_node records at 1 kHz under sim time; written with
-:func:`xbridge_ros.node_recording.record_scripted_run`, no ROS), then times, in this process:
+:func:`xbridge_ros.recording.recorder.record_scripted_run`, no ROS), then times, in this process:
 
 * reading and checking the recording (``load_run`` + ``applied_array``);
 * the re-simulation (``resimulate``: per-step arrays, one ``HalfSarcomere.run`` call per
@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from xbridge_ros.core.model import HalfSarcomere
-from xbridge_ros.node_recording import record_scripted_run
+from xbridge_ros.recording.scripted import record_scripted_run
 from xbridge_ros.replay import applied_array, load_run, resimulate, verify
 
 

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from xbridge_ros.cli import main
+from xbridge_ros.cli.main import main
 from xbridge_ros.core import HalfSarcomere
 from xbridge_ros.core.protocol_io import ProtocolError, read_protocol_csv, write_protocol_csv
 
@@ -85,7 +85,7 @@ def test_bad_protocol_files_get_a_clear_error(tmp_path, text, message):
 def test_cli_reports_bad_input_in_one_line_without_traceback(tmp_path):
     f = write(tmp_path / "bad.csv", "t,f_act\n0,1\n")
     proc = subprocess.run(
-        [sys.executable, "-m", "xbridge_ros.cli", "simulate", str(f), "-o",
+        [sys.executable, "-m", "xbridge_ros.cli.main", "simulate", str(f), "-o",
          str(tmp_path / "o.csv")], capture_output=True, text=True)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
@@ -95,7 +95,7 @@ def test_cli_reports_bad_input_in_one_line_without_traceback(tmp_path):
     good = tmp_path / "p.csv"
     make_protocol(good, n=10)
     proc = subprocess.run(
-        [sys.executable, "-m", "xbridge_ros.cli", "simulate", str(good), "-o",
+        [sys.executable, "-m", "xbridge_ros.cli.main", "simulate", str(good), "-o",
          str(tmp_path / "o.csv"), "--params", str(bad_params)], capture_output=True, text=True)
     assert proc.returncode == 2 and "dx_nm=-1.0" in proc.stderr
     assert "Traceback" not in proc.stderr

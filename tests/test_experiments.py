@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from xbridge_ros.cli import main
+from xbridge_ros.cli.main import main
 from xbridge_ros.core.hill import HillMuscle
-from xbridge_ros.experiments import EXPERIMENTS, Progress, run_all, run_experiment
+from xbridge_ros.experiments.thesis import EXPERIMENTS, Progress, run_all, run_experiment
 
 L0 = 1160.0
 

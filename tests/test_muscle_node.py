@@ -18,106 +18,12 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 from conftest import import_ros, installed_executable
 
 from xbridge_ros.core.model import HalfSarcomere
-from xbridge_ros.scheduler import (
-    CommandHolder,
-    CommandRejected,
-    StepScheduler,
-    ThrottledReporter,
-)
 
 MS = 1_000_000  # ns
-
-# ------------------------------------------------------------------ ROS-free
-
-
-def test_scheduler_counts_steps_from_the_first_nonzero_reading() -> None:
-    s = StepScheduler(1e-4, 1000)
-    assert s.plan(0).n_steps == 0 and not s.anchored  # sim time before /clock
-    p = s.plan(5 * 10**9)
-    assert p.anchored and p.n_steps == 0
-    assert s.plan(5 * 10**9 + 99_999).n_steps == 0
-    assert s.plan(5 * 10**9 + 100_000).n_steps == 1  # exactly on a step boundary
-    # irregular ticks: the total always equals floor(elapsed / dt)
-    t, total = 5 * 10**9 + 100_000, 1
-    for inc in (1, 7, 123_456, 99_999, 1_000_001, 3 * MS + 17, 250_000) * 50:
-        t += inc
-        total += s.plan(t).n_steps
-        assert total == math.floor((t - 5 * 10**9) / 100_000)
-    assert s.skipped_total == 0
-
-
-def test_scheduler_anchor_offset_keeps_one_step_per_jittery_tick() -> None:
-    """Ticks every dt with +-0.4 dt of jitter: anchored on the first reading, many ticks
-    run no step (and the next two); anchored half a step earlier, every tick runs one."""
-    rng = np.random.default_rng(3)
-    dt_ns = MS
-    jitter = rng.uniform(-0.4, 0.4, 2000) * dt_ns
-    jitter[0] = 0.0
-    times = [10**9 + k * dt_ns + int(j) for k, j in enumerate(jitter)]
-    counts = {}
-    for offset in (0, dt_ns // 2):
-        s = StepScheduler(0.001, 1000, anchor_offset_ns=offset)
-        counts[offset] = [s.plan(t).n_steps for t in times][1:]
-        # the total still follows the (offset) anchor exactly
-        assert sum(counts[offset]) == math.floor((times[-1] - s.t0_ns) / dt_ns + 1e-9)
-    assert counts[0].count(0) > 500
-    assert set(counts[dt_ns // 2]) == {1}
-    s = StepScheduler(0.001, 1000, anchor_offset_ns=dt_ns // 2)
-    s.reset(5 * 10**9)
-    assert s.t0_ns == 5 * 10**9 - dt_ns // 2 and s.plan(5 * 10**9 + dt_ns).n_steps == 1
-    with pytest.raises(ValueError):
-        StepScheduler(0.001, 5, anchor_offset_ns=-1)
-
-
-def test_scheduler_bounds_catch_up_and_reports_skipped_steps() -> None:
-    s = StepScheduler(0.001, 5)
-    s.plan(10**9)
-    p = s.plan(10**9 + 12 * MS)  # 12 steps due, 5 allowed
-    assert (p.n_steps, p.skipped) == (5, 7)
-    assert s.skipped_total == 7 and s.steps_total == 5
-    assert s.plan(10**9 + 13 * MS).n_steps == 1  # re-anchored: no debt carried
-    p = s.plan(10**9 + 10 * MS)  # clock went backwards
-    assert p.jumped_back and p.n_steps == 0 and s.clock_jumps_back == 1
-    assert s.plan(10**9 + 12 * MS).n_steps == 2
-    with pytest.raises(ValueError):
-        StepScheduler(0.0, 5)
-    with pytest.raises(ValueError):
-        s.set_max_catchup_steps(0)
-
-
-def test_command_holder_keeps_the_last_good_value() -> None:
-    c = CommandHolder(0.0, 1160.0, 500.0, 2500.0)
-    c.set_activation(0.5)
-    c.set_length(1170.0)
-    for bad in (math.nan, math.inf, -0.01, 1.01):
-        with pytest.raises(CommandRejected, match="activation"):
-            c.set_activation(bad)
-    for bad in (math.nan, -math.inf, 499.0, 2501.0):
-        with pytest.raises(CommandRejected, match="length_cmd"):
-            c.set_length(bad)
-    assert c.snapshot() == (0.5, 1170.0)
-    assert c.rejected_total == 8
-    with pytest.raises(ValueError):
-        c.set_length_range(600.0, 600.0)
-    with pytest.raises(CommandRejected):
-        CommandHolder(0.0, 3000.0, 500.0, 2500.0)
-
-
-def test_throttled_reporter_counts_what_it_suppresses() -> None:
-    now = [0.0]
-    out: list[str] = []
-    r = ThrottledReporter(1.0, out.append, clock=lambda: now[0])
-    assert r.report("a")
-    assert not r.report("b") and not r.report("c")
-    now[0] = 1.5
-    assert r.report("d")
-    assert out == ["a", "d (2 similar message(s) suppressed)"] and r.total == 4
-
 
 # ------------------------------------------------------------------ ROS helpers
 
@@ -441,7 +347,7 @@ def _make_node(context, **overrides):
     _ros()
     from rclpy.parameter import Parameter
 
-    from xbridge_ros.muscle_node import MuscleNode
+    from xbridge_ros.ros.muscle_node import MuscleNode
     params = [Parameter(k, value=v) for k, v in overrides.items()]
     return MuscleNode(context=context, parameter_overrides=params)
 
@@ -491,7 +397,7 @@ def test_in_process_wall_clock_steps_match_elapsed_time_and_params(ros_context, 
     for r in ticks:
         assert r.first_step_index == idx and r.n_steps >= 1
         idx += r.n_steps
-    t0 = node._sched.t0_ns
+    t0 = node.loop.scheduler.t0_ns
     skipped = node.skipped_steps
     assert idx + skipped == math.floor((ticks[-1].clock_ns - t0) * 1e-9 / 5e-4 + 1e-9)
     assert max(r.n_steps for r in ticks) >= 90  # the 50 ms catch-up
@@ -519,7 +425,7 @@ def test_in_process_tick_thread_error_stops_ticking_and_is_kept(ros_context,
     def broken(now_ns):
         raise RuntimeError("scheduler broke")
 
-    node._sched.plan = broken
+    node.loop.scheduler.plan = broken
     _wait_for(lambda: node.tick_error is not None)
     ticks = node.ticks
     time.sleep(0.05)

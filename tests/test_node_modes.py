@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from conftest import SimTimeProbe
 
-from xbridge_ros.cli import main as xbridge
+from xbridge_ros.cli.main import main as xbridge
 from xbridge_ros.core.driver import DriverConfig, MuscleDriver
 from xbridge_ros.core.mtu import TendonParams
 from xbridge_ros.core.params import preset
@@ -39,7 +39,7 @@ def start(context, spinner, ns: str, commands, outputs, **params):
     """An in-process sim-time node with params, its probe, anchored; returns (node, probe, t)."""
     from rclpy.parameter import Parameter
 
-    from xbridge_ros.muscle_node import MuscleNode
+    from xbridge_ros.ros.muscle_node import MuscleNode
     overrides = [Parameter("use_sim_time", value=True), Parameter("dt_s", value=DT),
                  Parameter("publish_rate_hz", value=1000.0 / TICK_MS)]
     overrides += [Parameter(k, value=v) for k, v in params.items()]
@@ -293,7 +293,7 @@ def test_length_mode_calcium_and_spindle_matches_the_driver(ros_context, spinner
 def test_mode_parameters_are_checked_and_mapped(ros_context, tmp_path) -> None:
     from rclpy.parameter import Parameter
 
-    from xbridge_ros.muscle_node import MuscleNode, NodeStartupError
+    from xbridge_ros.ros.muscle_node import MuscleNode, NodeStartupError
 
     def make(**params):
         return MuscleNode(context=ros_context, parameter_overrides=[
@@ -343,11 +343,12 @@ def test_mode_parameters_are_checked_and_mapped(ros_context, tmp_path) -> None:
 def test_config_file_lists_every_parameter_with_its_default(ros_context) -> None:
     import yaml
 
-    from xbridge_ros.muscle_node import PARAMETERS, MuscleNode
+    from xbridge_ros.ros.muscle_node import PARAMETERS, MuscleNode
     path = Path(__file__).resolve().parents[1] / "config" / "muscle.yaml"
     values = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
     assert set(values) == set(PARAMETERS) | {"use_sim_time"}
-    for name, (default, *_rest) in PARAMETERS.items():
+    for name, spec in PARAMETERS.items():
+        default = spec.default
         assert values[name] == default and type(values[name]) is type(default), name
     node = MuscleNode(context=ros_context, cli_args=["--ros-args", "--params-file", str(path)])
     assert node.mode == ("length", "direct", False)

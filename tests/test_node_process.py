@@ -19,7 +19,7 @@ def test_a_signal_wakes_a_long_spin_once(ros_context, kind) -> None:
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
 
-    from xbridge_ros.node_process import _SignalWaker
+    from xbridge_ros.ros.node_process import _SignalWaker
 
     make = EventsExecutor if kind == "events" else SingleThreadedExecutor
     executor = make(context=ros_context)
@@ -49,7 +49,7 @@ STUCK_SCRIPT = """
 import os, signal, sys, threading, time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from xbridge_ros import node_process as npc
+from xbridge_ros.ros import node_process as npc
 npc.TEARDOWN_TIMEOUT_S, npc.STUCK_EXIT_S = 2.0, 30.0
 class Obj:
     pass

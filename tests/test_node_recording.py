@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from conftest import SimTimeProbe, installed_executable
 
-from xbridge_ros.cli import main as xbridge
+from xbridge_ros.cli.main import main as xbridge
 from xbridge_ros.core.model import HalfSarcomere
 from xbridge_ros.recording import read_recording
 from xbridge_ros.replay import replay_file, verify
@@ -52,7 +52,7 @@ def test_in_process_recording_rosbags_and_bit_identical_replay(ros_context, spin
     every message and type, and replayed bit-identically."""
     from rclpy.parameter import Parameter
 
-    from xbridge_ros.muscle_node import MuscleNode
+    from xbridge_ros.ros.muscle_node import MuscleNode
 
     monkeypatch.chdir(tmp_path)
     run = tmp_path / "run.mcap"

@@ -21,14 +21,14 @@ import pytest
 from conftest import installed_executable
 
 from xbridge_ros.core.protocols import expand, load_protocol
-from xbridge_ros.protocol_player import (
+from xbridge_ros.recording import BOOL, FLOAT64, RecordingWriter
+from xbridge_ros.ros.protocol_player import (
     TOPICS,
     PlayerError,
     held_values,
     schedule_from_mcap,
     schedule_from_protocol,
 )
-from xbridge_ros.recording import BOOL, FLOAT64, RecordingWriter
 
 # ------------------------------------------------------------------ fixtures/helpers
 TINY_PROTOCOL = """
@@ -179,7 +179,7 @@ def test_mcap_schedule_channel_choice_and_bad_files(tmp_path: Path) -> None:
 
 
 def test_length_map_scales_only_the_length_channel() -> None:
-    from xbridge_ros.protocol_player import ScheduledMessage, scaled_value
+    from xbridge_ros.ros.protocol_player import ScheduledMessage, scaled_value
 
     length, act = ScheduledMessage(0.0, "length_cmd", 6.85e6), ScheduledMessage(0.0,
                                                                                 "activation", 0.7)
@@ -200,7 +200,7 @@ def test_mcap_schedule_finds_an_mtu_length_channel(tmp_path: Path) -> None:
 
 
 def test_docs_list_every_parameter() -> None:
-    from xbridge_ros.protocol_player import PARAMETERS
+    from xbridge_ros.ros.protocol_player import PARAMETERS
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "protocol_player.md").read_text()
     for name, (default, *_rest) in PARAMETERS.items():
@@ -212,7 +212,7 @@ def test_docs_list_every_parameter() -> None:
 
 def test_schedules_import_without_rclpy() -> None:
     code = ("import sys; sys.modules['rclpy'] = None\n"
-            "from xbridge_ros.protocol_player import schedule_from_protocol\n"
+            "from xbridge_ros.ros.protocol_player import schedule_from_protocol\n"
             "print(len(schedule_from_protocol('demo')))\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=60)

@@ -12,7 +12,7 @@ from xbridge_ros.core.protocols import (
     load_protocol,
     spec_from_dict,
 )
-from xbridge_ros.experiments import EXPERIMENTS
+from xbridge_ros.experiments.thesis import EXPERIMENTS
 
 
 def base(**changes):

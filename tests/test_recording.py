@@ -149,7 +149,7 @@ def test_schema_text_uses_rosbag2_dependency_convention():
 
 
 def test_msg_defs_dir_lookup_order(tmp_path, monkeypatch):
-    source = Path(recording.__file__).resolve().parents[1] / "msg_defs"
+    source = Path(recording.__file__).resolve().parents[2] / "msg_defs"
     monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
     monkeypatch.setattr(sys, "prefix", str(tmp_path / "nowhere"))
     assert recording.msg_defs_dir() == source  # source tree fallback
@@ -228,7 +228,7 @@ def rclpy_serialize():
     ],
 )
 def test_cdr_matches_rclpy(rclpy_serialize, msg_type, value):
-    ours = recording._ENCODERS[msg_type](value)
+    ours = recording.cdr.ENCODERS[msg_type](value)
     assert_same_cdr(ours, rclpy_serialize(msg_type, value), msg_type)
 
 
@@ -541,7 +541,7 @@ CHILD = textwrap.dedent(
 def test_sigkill_loses_at_most_about_one_second(tmp_path):
     run = tmp_path / "RUN"
     env = dict(os.environ)
-    package_parent = str(Path(recording.__file__).resolve().parents[1])
+    package_parent = str(Path(recording.__file__).resolve().parents[2])
     env["PYTHONPATH"] = os.pathsep.join([package_parent, env.get("PYTHONPATH", "")])
     child = subprocess.Popen(
         [sys.executable, "-c", CHILD, str(run)], stdout=subprocess.PIPE, text=True, env=env

@@ -15,9 +15,8 @@ import numpy as np
 import pytest
 from conftest import installed_executable
 
-from xbridge_ros.cli import main as xbridge
+from xbridge_ros.cli.main import main as xbridge
 from xbridge_ros.core.model import HalfSarcomere, numba_available
-from xbridge_ros.node_recording import record_scripted_run
 from xbridge_ros.recording import (
     BOOL,
     FLOAT64,
@@ -27,6 +26,7 @@ from xbridge_ros.recording import (
     read_recording,
     schema_text,
 )
+from xbridge_ros.recording.scripted import record_scripted_run
 from xbridge_ros.replay import replay_file, resimulate, verify
 
 DT = 0.001

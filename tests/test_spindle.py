@@ -18,7 +18,7 @@ from xbridge_ros.core.spindle import (
     default_bag_params,
     slowed_cycling,
 )
-from xbridge_ros.spindle_experiment import run_spindle_experiment
+from xbridge_ros.experiments.spindle import run_spindle_experiment
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from xbridge_ros.ticker import WallTicker
+from xbridge_ros.runtime.ticker import WallTicker
 
 
 def _wait(cond, timeout_s: float = 5.0) -> None:

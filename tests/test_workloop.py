@@ -1,4 +1,5 @@
-"""Work loops (xbridge_ros.workloop): sign convention, phase dependence, energy, protocol."""
+"""Work loops (xbridge_ros.experiments.workloop): sign convention, phase dependence,
+energy, protocol."""
 
 from __future__ import annotations
 
@@ -9,11 +10,10 @@ import numpy as np
 import pytest
 import yaml
 
-from xbridge_ros.cli import main
+from xbridge_ros.cli.main import main
 from xbridge_ros.core.protocols import load_protocol
-from xbridge_ros.experiments import run_protocol
-from xbridge_ros.resources import config_dir
-from xbridge_ros.workloop import (
+from xbridge_ros.experiments.thesis import run_protocol
+from xbridge_ros.experiments.workloop import (
     WorkLoopSpec,
     default_mtu,
     net_work_J,
@@ -23,6 +23,7 @@ from xbridge_ros.workloop import (
     stimulus_on,
     workloop_protocol,
 )
+from xbridge_ros.resources import config_dir
 
 QUICK = WorkLoopSpec(n_cycles=2, dt_s=2e-3)
 
@@ -122,7 +123,7 @@ def test_shipped_protocol_is_the_generated_one_and_its_work_changes_sign():
 def test_cli_lists_the_extension_experiments_and_spindle_contract(capsys):
     import inspect
 
-    from xbridge_ros.spindle_experiment import run_spindle_experiment
+    from xbridge_ros.experiments.spindle import run_spindle_experiment
 
     with pytest.raises(SystemExit):
         main(["experiment", "--help"])

@@ -17,7 +17,7 @@ Top-level keys (``*`` = required)::
     name: force_velocity          # defaults to the file name
     title: "..."                  # one line for figures and listings
     description: "..."            # free text
-    analysis: force_velocity      # which analysis of xbridge_ros.experiments (optional)
+    analysis: force_velocity      # which analysis of xbridge_ros.experiments.thesis (optional)
     dt_s: 0.001                 * # time step, s (a number or expression)
     params:                       # parameter overrides: a preset, then fields
       preset: thesis              #   (field values may be expressions of sweep variables)

@@ -187,8 +187,8 @@ def schedule_from_protocol(protocol: Any, variant: int = 0, *, quick: bool = Fal
     Raises:
         PlayerError: unknown or invalid protocol, variant out of range, bad mode.
     """
-    from .core.protocol_io import ProtocolError
-    from .core.protocols import ProtocolSpec, expand, load_protocol
+    from ..core.protocol_io import ProtocolError
+    from ..core.protocols import ProtocolSpec, expand, load_protocol
 
     if publish_mode not in PUBLISH_MODES:
         raise PlayerError(f"publish_mode={publish_mode!r} must be one of "
@@ -279,7 +279,7 @@ def schedule_from_mcap(path: str | Path, *, activation_channel: str = "",
         PlayerError: unreadable, corrupt or non-MCAP file, a missing, ambiguous or
             non-Float64 command channel, or no command message at all.
     """
-    from .recording import RecordingError, read_recording
+    from ..recording import RecordingError, read_recording
 
     path = Path(path)
     try:
@@ -635,7 +635,7 @@ def main(args: list[str] | None = None) -> int:
     Returns 0 when the schedule was played (or a looping / running player was stopped
     by SIGINT or SIGTERM), 2 for bad parameters or an unplayable source (one line on
     stderr, no traceback). Signal handling as in muscle_node: the handlers only set a
-    flag; a second signal exits at once (shell: :func:`xbridge_ros.node_process.run_node`).
+    flag; a second signal exits at once (shell: :func:`xbridge_ros.ros.node_process.run_node`).
     """
     from rclpy.executors import SingleThreadedExecutor
 

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .core.spindle import SpindleBatch, SpindleParams
+from ..core.spindle import SpindleBatch, SpindleParams
 
 DT_S = 1e-3
 START_NM = 1130.0

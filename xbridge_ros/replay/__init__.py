@@ -1,9 +1,9 @@
 """Offline re-simulation of a muscle_node recording, and verification against it (no ROS).
 
-:func:`load_run` reads a recording made by :mod:`xbridge_ros.node_recording` and checks it;
+:func:`load_run` reads a recording made by :mod:`xbridge_ros.recording.recorder` and checks it;
 :func:`resimulate` runs the model over its applied channel; :func:`verify` compares the
 re-simulated outputs with the recorded ones; :func:`write_csv` / :func:`write_mcap` save the
-result. ``xbridge replay`` (:mod:`xbridge_ros.cli_replay`) is the command-line front end.
+result. ``xbridge replay`` (:mod:`xbridge_ros.cli.replay`) is the command-line front end.
 
 Re-simulation: a :class:`~xbridge_ros.core.driver.MuscleDriver` built from the recorded
 driver configuration (metadata ``driver_config_json``: mode, activation path, tendon, spindle,
@@ -12,7 +12,7 @@ recorded parameter set) starts from the recorded start state (the rest state, or
 when ``~/record`` started mid-run). For every applied record (tick) the driver is reset if
 ``reset_flag`` is 1, then runs ``n_steps`` steps of ``dt_s`` with the record's commands (the
 applied fields of the mode's commands); the outputs of the tick's last step, as the node
-publishes them (:func:`~xbridge_ros.node_recording.published_outputs`), are the tick's
+publishes them (:func:`~xbridge_ros.recording.recorder.published_outputs`), are the tick's
 outputs. In length mode with direct activation and no spindle the driver is bit-identical
 to a bare :class:`~xbridge_ros.core.model.HalfSarcomere`, and the replay uses that instead
 (fast path, below): a model with the recorded parameter
@@ -40,22 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .core.driver import DriverConfig, MuscleDriver
-from .core.model import HalfSarcomere, ModelInputError
-from .core.params import HalfSarcomereParams, ParameterError
-from .node_recording import (
-    APPLIED_FIELDS,
-    BASE_OUTPUTS,
-    COMMAND_FIELDS,
-    FORMAT,
-    METADATA_NAME,
-    OUTPUT_TYPES,
-    is_plain_length_mode,
-    published_outputs,
-    state_from_json,
-)
-from .recording import (
+from .. import __version__
+from ..core.driver import DriverConfig, MuscleDriver
+from ..core.model import ModelInputError
+from ..core.params import HalfSarcomereParams, ParameterError
+from ..recording import (
     FLOAT64,
     FLOAT64_MULTI_ARRAY,
     Recording,
@@ -64,9 +53,17 @@ from .recording import (
     read_recording,
     require_channels,
 )
+from ..recording.recorder import (
+    APPLIED_FIELDS,
+    COMMAND_FIELDS,
+    FORMAT,
+    METADATA_NAME,
+    OUTPUT_TYPES,
+    state_from_json,
+)
+from ..runtime.loop import MuscleLoop
+from ..runtime.modes import BASE_OUTPUTS, is_plain_length_mode
 
-#: Most model steps expanded into arrays at once (bounds memory for long recordings).
-BLOCK_STEPS = 1_000_000
 #: Outputs compared by :func:`verify` in every mode (plus the mode's others in the recording).
 VERIFIED_OUTPUTS = BASE_OUTPUTS
 _REQUIRED_FIELDS = ("first_step", "n_steps", "reset_flag")
@@ -315,45 +312,24 @@ def applied_array(rec: Recording, info: RunInfo) -> tuple[np.ndarray, np.ndarray
     return t, a
 
 
-def make_model(info: RunInfo, backend: str | None = None) -> HalfSarcomere:
-    """A model in the recording's start state, on ``backend`` (default: the recorded one).
-
-    Only for length mode with direct activation and no spindle (the fast path).
-    """
+def make_loop(info: RunInfo, backend: str | None = None) -> MuscleLoop:
+    """The recorded muscle's :class:`MuscleLoop` in the recording's start state, on
+    ``backend`` (default: the recorded one)."""
     cfg = info.driver_config
-    hs = HalfSarcomere(cfg.params(), cfg.initial_hs_length_nm,
-                       backend=backend or info.backend)
-    if info.start_state is not None:
-        state = info.start_state
-        if info.start_state_kind == "driver":
-            state = state["mech"]
-        try:
-            hs.set_state(state)
-        except (KeyError, ModelInputError, ValueError, TypeError) as exc:
-            raise ReplayError(f"metadata start_state_json: {exc}") from None
-    return hs
-
-
-def make_driver(info: RunInfo, backend: str | None = None) -> MuscleDriver:
-    """A MuscleDriver of the recorded configuration in the recording's start state."""
-    cfg = info.driver_config
-    if backend is not None and backend != cfg.backend:
-        cfg = cfg.replace(backend=backend)
+    want = backend or (info.backend if is_plain_length_mode(cfg) else cfg.backend)
+    if want != cfg.backend:
+        cfg = cfg.replace(backend=want)
     try:
-        drv = MuscleDriver(cfg)
+        loop = MuscleLoop(MuscleDriver(cfg), None, info.dt_s)
     except (ParameterError, ModelInputError) as exc:
         raise ReplayError(f"metadata driver_config_json: {exc}") from None
     if info.start_state is not None:
-        if info.start_state_kind != "driver":
-            raise ReplayError(f"metadata start_state_kind={info.start_state_kind!r} does "
-                              f"not fit mode {cfg.mode}")
-        state = dict(info.start_state)
-        state["config"] = cfg.to_dict()  # the same run, perhaps on another backend
         try:
-            drv.set_state(state)
+            loop.set_state(info.start_state, info.start_state_kind,
+                           info.start_steps_since_reset)
         except (KeyError, ModelInputError, ValueError, TypeError) as exc:
             raise ReplayError(f"metadata start_state_json: {exc}") from None
-    return drv
+    return loop
 
 
 def _areas(info: RunInfo, applied: np.ndarray, idx: dict[str, int]) -> np.ndarray:
@@ -364,7 +340,7 @@ def _areas(info: RunInfo, applied: np.ndarray, idx: dict[str, int]) -> np.ndarra
 
 def resimulate(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
                backend: str | None = None) -> ReplayResult:
-    """Run the model over the applied records (see the module docstring).
+    """Run the recorded muscle's loop over the applied records (see the module docstring).
 
     Args:
         info: from :func:`run_info`.
@@ -372,100 +348,26 @@ def resimulate(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
         applied: records from :func:`applied_array`, shape (n_ticks, n_fields).
         backend: ``numpy``/``numba``; default the recorded backend (bit-identical).
     """
-    if not is_plain_length_mode(info.driver_config):
-        return _resimulate_driver(info, t_ns, applied, backend)
-    hs = make_model(info, backend)
+    loop = make_loop(info, backend)
     idx = {f: i for i, f in enumerate(info.applied_fields)}
     n_steps = applied[:, idx["n_steps"]].astype(np.int64)
-    f_act, cmd = applied[:, idx["f_act"]], applied[:, idx["cmd_length_nm"]]
-    reset = applied[:, idx["reset_flag"]] != 0
-    area = _areas(info, applied, idx)
-    T = len(applied)
-    keys = ("force", "force_active", "force_passive", "f_bound", "f_overlap", "hs_length")
-    out = {k: np.empty(T) for k in keys}
-    slack = np.empty(T, dtype=bool)
-    k = 0
-    while k < T:
-        if reset[k]:
-            hs.reset()
-        # ticks k..j-1: no reset inside, at most BLOCK_STEPS steps (at least one tick)
-        j, total = k + 1, n_steps[k]
-        while j < T and not reset[j] and total + n_steps[j] <= BLOCK_STEPS:
-            total += n_steps[j]
-            j += 1
-        counts = n_steps[k:j]
-        ends = np.cumsum(counts) - 1
-        keep = counts > 0
-        if total:
-            try:
-                r = hs.run(info.dt_s, np.repeat(f_act[k:j], counts), np.repeat(cmd[k:j], counts))
-            except ModelInputError as exc:
-                raise ReplayError(f"applied records from {t_ns[k]} ns: {exc}") from None
-            for key in keys:
-                out[key][k:j][keep] = r[key][ends[keep]]
-            slack[k:j][keep] = r["slack"][ends[keep]]
-        if not np.all(keep):  # a tick of 0 steps: the state's last outputs (not recorded)
-            last = hs.last
-            for i in np.flatnonzero(~keep):
-                for key, attr in zip(keys, ("force", "force_active", "force_passive",
-                                            "f_bound", "f_overlap", "hs_length"), strict=True):
-                    out[key][k + i] = getattr(last, attr)
-                slack[k + i] = last.slack
-        k = j
-    force = np.where(area > 0, out["force"] * area, out["force"])
+    commands = {name: applied[:, idx[COMMAND_FIELDS[name]]]
+                for name in driver_command_names(info.driver_config)}
+    try:
+        out = loop.replay(n_steps, commands, applied[:, idx["reset_flag"]] != 0,
+                          _areas(info, applied, idx))
+    except ModelInputError as exc:
+        k = exc.args[1]
+        where = ("applied records from" if loop.state_kind == "half_sarcomere"
+                 else "applied record at")
+        raise ReplayError(f"{where} {t_ns[k]} ns: {exc.args[0]}") from None
+    outputs = {k: out[k] for k in loop.output_keys if k in info.output_topics}
     return ReplayResult(
-        t_ns=t_ns, applied=applied, fields=info.applied_fields, force=force,
-        force_stress=out["force"], force_active=out["force_active"],
-        force_passive=out["force_passive"], bound_fraction=out["f_bound"],
-        f_overlap=out["f_overlap"], slack=slack, hs_length=out["hs_length"],
-        backend=hs.backend, steps=int(n_steps.sum()),
-        outputs={"force": force, "bound_fraction": out["f_bound"], "slack": slack,
-                 "hs_length": out["hs_length"]})
-
-
-def _resimulate_driver(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
-                       backend: str | None) -> ReplayResult:
-    """Step a MuscleDriver tick by tick (any mode; see the module docstring)."""
-    drv = make_driver(info, backend)
-    cfg = drv.config
-    idx = {f: i for i, f in enumerate(info.applied_fields)}
-    names = driver_command_names(cfg)
-    cols = [idx[COMMAND_FIELDS[n]] for n in names]
-    n_steps = applied[:, idx["n_steps"]].astype(np.int64)
-    reset = applied[:, idx["reset_flag"]] != 0
-    area = _areas(info, applied, idx)
-    T, dt = len(applied), info.dt_s
-    keys = ("stress_N_per_m2", "force_active_N_per_m2", "force_passive_N_per_m2",
-            "f_overlap")
-    raw = {k: np.empty(T) for k in keys}
-    pub_keys = tuple(k for k in OUTPUT_TYPES if k in info.output_topics)
-    pubs = {k: np.empty(T, dtype=bool if k == "slack" else np.float64) for k in pub_keys}
-    step = drv.step
-    for k in range(T):
-        if reset[k]:
-            drv.reset()
-        n = int(n_steps[k])
-        if n:
-            cmds = {nm: float(applied[k, c]) for nm, c in zip(names, cols, strict=True)}
-            try:
-                o = step(dt, cmds)
-                for _ in range(n - 1):
-                    o = step(dt)
-            except ModelInputError as exc:
-                raise ReplayError(f"applied record at {t_ns[k]} ns: {exc}") from None
-        else:
-            o = drv.last
-        for key in keys:
-            raw[key][k] = o[key]
-        values = published_outputs(o, cfg.mode, float(area[k]), cfg.spindle)
-        for key in pub_keys:
-            pubs[key][k] = values[key]
-    return ReplayResult(
-        t_ns=t_ns, applied=applied, fields=info.applied_fields, force=pubs["force"],
-        force_stress=raw["stress_N_per_m2"], force_active=raw["force_active_N_per_m2"],
-        force_passive=raw["force_passive_N_per_m2"], bound_fraction=pubs["bound_fraction"],
-        f_overlap=raw["f_overlap"], slack=pubs["slack"], hs_length=pubs["hs_length"],
-        backend=drv.model.backend, steps=int(n_steps.sum()), outputs=pubs)
+        t_ns=t_ns, applied=applied, fields=info.applied_fields, force=out["force"],
+        force_stress=out["force_stress"], force_active=out["force_active"],
+        force_passive=out["force_passive"], bound_fraction=out["bound_fraction"],
+        f_overlap=out["f_overlap"], slack=out["slack"], hs_length=out["hs_length"],
+        backend=loop.backend, steps=int(n_steps.sum()), outputs=outputs)
 
 
 @dataclass

@@ -33,10 +33,10 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from .core.hill import HillMuscle
-from .core.model import HalfSarcomereBatch
-from .core.protocols import Expansion, ProtocolSpec, expand, load_protocol
-from .core.simulate import simulate
+from ..core.hill import HillMuscle
+from ..core.model import HalfSarcomereBatch
+from ..core.protocols import Expansion, ProtocolSpec, expand, load_protocol
+from ..core.simulate import simulate
 
 #: The thesis experiments, in the order ``xbridge experiment all`` runs them.
 EXPERIMENTS = ("force_length", "force_velocity", "ramp_hold_velocity", "ramp_hold_length",

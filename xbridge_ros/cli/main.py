@@ -11,13 +11,13 @@ import argparse
 import importlib
 import sys
 
-from . import __version__
+from .. import __version__
 
 SUBCOMMAND_MODULES = (
-    "xbridge_ros.cli_simulate",
-    "xbridge_ros.cli_experiment",
-    "xbridge_ros.cli_replay",
-    "xbridge_ros.cli_demo",
+    "xbridge_ros.cli.simulate",
+    "xbridge_ros.cli.experiment",
+    "xbridge_ros.cli.replay",
+    "xbridge_ros.cli.demo",
 )
 
 
@@ -38,9 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``xbridge``; returns the exit status."""
-    from .core.model import ModelInputError
-    from .core.params import ParameterError
-    from .core.protocol_io import ProtocolError
+    from ..core.model import ModelInputError
+    from ..core.params import ParameterError
+    from ..core.protocol_io import ProtocolError
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from .cli import UserError
-from .recording import RecordingError
+from ..recording import RecordingError
+from .main import UserError
 
 
 def add_parser(sub) -> None:
@@ -39,7 +39,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``xbridge replay``."""
-    from .replay import (
+    from ..replay import (
         ReplayError,
         format_deviations,
         output_path_kind,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from .core.params import HalfSarcomereParams, preset, preset_names
-from .core.protocol_io import read_protocol_csv, write_result_csv
-from .core.simulate import simulate
+from ..core.params import HalfSarcomereParams, preset, preset_names
+from ..core.protocol_io import read_protocol_csv, write_result_csv
+from ..core.simulate import simulate
 
 
 def add_common_model_args(parser: argparse.ArgumentParser) -> None:

@@ -23,7 +23,7 @@ import threading
 import time
 from pathlib import Path
 
-from .cli import UserError
+from .main import UserError
 
 NAMESPACE = "/xbridge_demo"
 #: Seconds to wait for a process to start (the ROS wheels re-exec the interpreter once).
@@ -120,7 +120,7 @@ class _Process:
 
 
 def _protocol_duration_s(name: str) -> float:
-    from .core.protocols import expand, load_protocol
+    from ..core.protocols import expand, load_protocol
 
     e = expand(load_protocol(name))
     return float(e.t[-1] - e.t[0]) + float(e.dt_s)
@@ -168,8 +168,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _report(rec_dir: Path, out: Path, wall_s: float) -> int:
-    from .recording import RecordingError
-    from .replay import ReplayError, format_deviations, replay_file, verify
+    from ..recording import RecordingError
+    from ..replay import ReplayError, format_deviations, replay_file, verify
 
     try:
         rec, info, result = replay_file(rec_dir, verify_outputs=True)

@@ -7,15 +7,15 @@ import argparse
 import sys
 import time
 
-from .core.protocols import list_protocols
+from ..core.protocols import list_protocols
 
 #: Experiments with their own runner (not a protocol run): name -> one-line description.
 EXTENSION_EXPERIMENTS = {
     "workloop": "muscle-tendon work loops: a stimulus-phase sweep of net work per cycle "
-                "(xbridge_ros.workloop.run_workloop_sweep; workloop.csv, workloop.json, "
-                "workloop.png)",
+                "(xbridge_ros.experiments.workloop.run_workloop_sweep; workloop.csv, "
+                "workloop.json, workloop.png)",
     "spindle": "muscle spindle Ia/II responses: rest-history and stretch-velocity protocols "
-               "(xbridge_ros.spindle_experiment.run_spindle_experiment; spindle_*.csv, "
+               "(xbridge_ros.experiments.spindle.run_spindle_experiment; spindle_*.csv, "
                "spindle_summary.json, spindle.png)",
 }
 
@@ -62,7 +62,7 @@ PLAYER_ONLY_PROTOCOLS = {
 def _run_extension(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     if args.name == "workloop":
-        from .workloop import run_workloop_sweep
+        from ..experiments.workloop import run_workloop_sweep
 
         res = run_workloop_sweep(args.out, quick=args.quick)
         for ph, w, pw in zip(res["phases"], res["net_work_J"], res["mean_power_W"]):
@@ -70,7 +70,7 @@ def _run_extension(args: argparse.Namespace) -> int:
                   f"mean power {pw * 1e6:+.3f} uW")
         files = res["files"]
     else:
-        from .spindle_experiment import run_spindle_experiment
+        from ..experiments.spindle import run_spindle_experiment
 
         run_spindle_experiment(args.out, quick=args.quick)
         files = ["spindle_summary.json and the spindle CSV and PNG files"]
@@ -84,10 +84,10 @@ def run(args: argparse.Namespace) -> int:
     if args.name in EXTENSION_EXPERIMENTS:
         return _run_extension(args)
     if args.name in PLAYER_ONLY_PROTOCOLS:
-        from .cli import UserError
+        from .main import UserError
 
         raise UserError(f"{args.name!r} {PLAYER_ONLY_PROTOCOLS[args.name]}")
-    from .experiments import EXPERIMENTS, run_all
+    from ..experiments.thesis import EXPERIMENTS, run_all
 
     names = EXPERIMENTS if args.name == "all" else (args.name,)
     t0 = time.perf_counter()

@@ -1,6 +1,6 @@
 """The MCAP recorder of muscle_node: every command, every output, every applied tick.
 
-:class:`McapRecorder` implements :class:`xbridge_ros.muscle_node.MuscleRecorder` on top of
+:class:`McapRecorder` implements :class:`xbridge_ros.ros.muscle_node.MuscleRecorder` on top of
 :class:`xbridge_ros.recording.RecordingWriter` (rosbag2-compatible MCAP: ``ros2`` profile,
 ``cdr``, ``ros2msg`` schemas, ``offered_qos_profiles``, the ``rosbag2`` metadata record).
 It imports no rclpy: the node hands it resolved topic names and plain values.
@@ -47,7 +47,8 @@ from typing import Any
 
 import numpy as np
 
-from .recording import (
+from ..runtime.modes import ALL_COMMANDS, ALL_OUTPUTS
+from . import (
     BOOL,
     FLOAT64,
     FLOAT64_MULTI_ARRAY,
@@ -70,55 +71,10 @@ COMMAND_FIELDS = {"activation": "f_act", "length_cmd_nm": "cmd_length_nm",
                   "calcium_M": "calcium_M", "mtu_length_m": "mtu_length_m",
                   "force_cmd": "force_cmd", "gamma_dynamic": "gamma_dynamic",
                   "gamma_static": "gamma_static"}
-#: The node's outputs: key -> message type (key = the node's unresolved topic name).
-OUTPUT_TYPES = {"force": FLOAT64, "bound_fraction": FLOAT64, "slack": BOOL,
-                "hs_length": FLOAT64, "fiber_length": FLOAT64, "tendon_length": FLOAT64,
-                "spindle/ia_rate": FLOAT64, "spindle/ii_rate": FLOAT64}
-#: Outputs of every mode.
-BASE_OUTPUTS = ("force", "bound_fraction", "slack", "hs_length")
+#: The muscle loop's outputs: key -> message type (key = muscle_node's unresolved topic name).
+OUTPUT_TYPES = {k: BOOL if k == "slack" else FLOAT64 for k in ALL_OUTPUTS}
 #: The node's command inputs: topic key -> message type.
-COMMAND_TYPES = {"activation": FLOAT64, "calcium": FLOAT64, "length_cmd": FLOAT64,
-                 "mtu_length_cmd": FLOAT64, "force_cmd": FLOAT64, "gamma_dynamic": FLOAT64,
-                 "gamma_static": FLOAT64}
-
-
-def is_plain_length_mode(cfg: Any) -> bool:
-    """True for length mode, direct activation, no spindle: the node and the replay then
-    step a bare :class:`~xbridge_ros.core.model.HalfSarcomere` (bit-identical to the
-    driver in this mode, and about 1.8 us per step cheaper)."""
-    return cfg.mode == "length" and cfg.activation == "direct" and not cfg.spindle
-
-
-def published_outputs(out: Mapping[str, Any], mode: str, area_m2: float,
-                      spindle: bool) -> dict[str, Any]:
-    """What muscle_node publishes for the outputs ``out`` of a MuscleDriver step.
-
-    Args:
-        out: :meth:`MuscleDriver.step` outputs.
-        mode: the driver mode (``length``, ``mtu``, ``force``).
-        area_m2: the node's ``cross_section_area_m2`` (0: force as stress, N m^-2).
-        spindle: whether the spindle outputs are published.
-
-    Returns:
-        output key -> value: ``force`` (the tendon force in N in mtu mode; else stress
-        N m^-2 times the area when > 0), ``bound_fraction``, ``slack`` (bool),
-        ``hs_length`` (nm); mtu mode adds ``fiber_length``, ``tendon_length`` (m); the
-        spindle adds ``spindle/ia_rate``, ``spindle/ii_rate`` (spikes/s).
-    """
-    stress = out["stress_N_per_m2"]
-    if mode == "mtu":
-        force = out["force"]
-    else:
-        force = stress * area_m2 if area_m2 > 0 else stress
-    v = {"force": force, "bound_fraction": out["bound_fraction"], "slack": bool(out["slack"]),
-         "hs_length": out["hs_length_nm"]}
-    if mode == "mtu":
-        v["fiber_length"] = out["fiber_length_m"]
-        v["tendon_length"] = out["tendon_length_m"]
-    if spindle:
-        v["spindle/ia_rate"] = out["ia_rate_spikes_per_s"]
-        v["spindle/ii_rate"] = out["ii_rate_spikes_per_s"]
-    return v
+COMMAND_TYPES = {k: FLOAT64 for k in ALL_COMMANDS}
 
 
 def applied_row(record: Any, area_m2: float) -> tuple[float, ...]:
@@ -134,7 +90,7 @@ def applied_row(record: Any, area_m2: float) -> tuple[float, ...]:
 
 def _state_classes() -> dict[str, type]:
     """The dataclasses a model state may contain (decoding accepts only these)."""
-    from .core import force_control, model, mtu
+    from ..core import force_control, model, mtu
     return {c.__name__: c for c in (model.StepResult, mtu.MuscleTendonStepResult,
                                     force_control.ForceControlStepResult)}
 
@@ -376,81 +332,3 @@ def free_path(path: Path) -> Path:
         if not cand.exists():
             return cand
         i += 1
-
-
-def record_scripted_run(path: str | Path, commands: Any, *, dt_s: float = 0.001,
-                        tick_ns: int = 1_000_000, params: Any = "thesis",
-                        initial_length_nm: float = 1160.0, backend: str = "auto",
-                        area_m2: float = 0.0, start_ns: int = 1_000_000_000,
-                        resets: frozenset[int] = frozenset(), prefix: str = "") -> Path:
-    """Record, without ROS, the run muscle_node would make under sim time (tests, benchmarks).
-
-    Args:
-        path: output ``.mcap``.
-        commands: per tick ``(f_act, cmd_length_nm)`` (fraction, nm), an (n_ticks, 2) array
-            or sequence; tick k happens at ``start_ns + (k + 1) * tick_ns`` (ns) and runs
-            ``floor(elapsed / dt)`` steps like the node's scheduler.
-        dt_s: model step, s.
-        tick_ns: clock advance per tick, ns.
-        params: parameter set or preset name.
-        initial_length_nm: start / reset length, nm.
-        backend: model backend.
-        area_m2: cross-section area, m^2 (0 = force as stress).
-        start_ns: clock time of the anchoring tick, ns.
-        resets: tick indices before which the model is reset (like ``~/reset``).
-        prefix: namespace of the topic names (e.g. ``/arm``).
-    """
-    from . import __version__
-    from .core.driver import DriverConfig, MuscleDriver
-    from .core.model import resolve_backend
-    from .core.params import preset
-    from .scheduler import StepScheduler, TickRecord
-
-    p = preset(params) if isinstance(params, str) else params
-    drv = MuscleDriver(DriverConfig(hs_params=p, initial_hs_length_nm=initial_length_nm,
-                                    cross_section_area_m2=area_m2 if area_m2 > 0 else 1.0,
-                                    backend=resolve_backend(backend)))
-    cfg = drv.config
-    sched = StepScheduler(dt_s, 10_000_000)
-    keys = ("activation", "length_cmd")
-    cmd_t = {k: f"{prefix}/{k}" for k in keys}
-    out_t = {k: f"{prefix}/{k}" for k in BASE_OUTPUTS}
-    applied = f"{prefix}/muscle/applied"
-    meta = run_metadata(
-        package_version=__version__, params_json=p.to_json(), dt_s=dt_s,
-        backend=drv.model.backend, initial_length_nm=initial_length_nm,
-        initial_activation=0.0, cross_section_area_m2=area_m2, node_name=f"{prefix}/muscle",
-        use_sim_time=True, applied_topic=applied, command_topics=cmd_t, output_topics=out_t,
-        model_state=drv.get_state(), steps_since_reset=0, started_clock_ns=start_ns,
-        driver_config=cfg.to_dict())
-    rec = McapRecorder(path, meta, command_topics=cmd_t, output_topics=out_t,
-                       applied_topic=applied, area_m2=lambda: area_m2)
-    sched.plan(start_ns)
-    last = (None, None)
-    step_index, pending_reset = 0, 1
-    with rec.writer:
-        for k, (f_act, length) in enumerate(commands):
-            t = start_ns + (k + 1) * tick_ns
-            f_act, length = float(f_act), float(length)
-            if k in resets:
-                drv.reset()
-                sched.reset(t - tick_ns)
-                step_index, pending_reset = 0, 1
-            if f_act != last[0]:
-                rec.on_command(t - tick_ns // 2, "activation", f_act, True, "")
-            if length != last[1]:
-                rec.on_command(t - tick_ns // 2, "length_cmd", length, True, "")
-            last = (f_act, length)
-            n = sched.plan(t).n_steps
-            if n == 0:
-                continue
-            cmds = {"activation": f_act, "length_cmd_nm": length}
-            o = drv.step(dt_s, cmds)
-            for _ in range(n - 1):
-                o = drv.step(dt_s)
-            rec.on_tick_applied(TickRecord(step_index, n, f_act, length, pending_reset, t,
-                                           cmds))
-            step_index += n
-            pending_reset = 0
-            rec.on_outputs(t, published_outputs(o, "length", area_m2, False))
-    return Path(path)

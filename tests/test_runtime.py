@@ -1,0 +1,195 @@
+"""The ROS-free runtime: step scheduler, command set, throttled reporter, muscle loop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from xbridge_ros.core.driver import DriverConfig, MuscleDriver
+from xbridge_ros.core.model import HalfSarcomere
+from xbridge_ros.runtime.commands import CommandRejected, CommandSet, CommandSpec
+from xbridge_ros.runtime.loop import MuscleLoop
+from xbridge_ros.runtime.scheduler import StepScheduler
+from xbridge_ros.runtime.throttle import ThrottledReporter
+
+MS = 1_000_000  # ns
+
+
+
+def test_scheduler_counts_steps_from_the_first_nonzero_reading() -> None:
+    s = StepScheduler(1e-4, 1000)
+    assert s.plan(0).n_steps == 0 and not s.anchored  # sim time before /clock
+    p = s.plan(5 * 10**9)
+    assert p.anchored and p.n_steps == 0
+    assert s.plan(5 * 10**9 + 99_999).n_steps == 0
+    assert s.plan(5 * 10**9 + 100_000).n_steps == 1  # exactly on a step boundary
+    # irregular ticks: the total always equals floor(elapsed / dt)
+    t, total = 5 * 10**9 + 100_000, 1
+    for inc in (1, 7, 123_456, 99_999, 1_000_001, 3 * MS + 17, 250_000) * 50:
+        t += inc
+        total += s.plan(t).n_steps
+        assert total == math.floor((t - 5 * 10**9) / 100_000)
+    assert s.skipped_total == 0
+
+
+def test_scheduler_anchor_offset_keeps_one_step_per_jittery_tick() -> None:
+    """Ticks every dt with +-0.4 dt of jitter: anchored on the first reading, many ticks
+    run no step (and the next two); anchored half a step earlier, every tick runs one."""
+    rng = np.random.default_rng(3)
+    dt_ns = MS
+    jitter = rng.uniform(-0.4, 0.4, 2000) * dt_ns
+    jitter[0] = 0.0
+    times = [10**9 + k * dt_ns + int(j) for k, j in enumerate(jitter)]
+    counts = {}
+    for offset in (0, dt_ns // 2):
+        s = StepScheduler(0.001, 1000, anchor_offset_ns=offset)
+        counts[offset] = [s.plan(t).n_steps for t in times][1:]
+        # the total still follows the (offset) anchor exactly
+        assert sum(counts[offset]) == math.floor((times[-1] - s.t0_ns) / dt_ns + 1e-9)
+    assert counts[0].count(0) > 500
+    assert set(counts[dt_ns // 2]) == {1}
+    s = StepScheduler(0.001, 1000, anchor_offset_ns=dt_ns // 2)
+    s.reset(5 * 10**9)
+    assert s.t0_ns == 5 * 10**9 - dt_ns // 2 and s.plan(5 * 10**9 + dt_ns).n_steps == 1
+    with pytest.raises(ValueError):
+        StepScheduler(0.001, 5, anchor_offset_ns=-1)
+
+
+def test_scheduler_bounds_catch_up_and_reports_skipped_steps() -> None:
+    s = StepScheduler(0.001, 5)
+    s.plan(10**9)
+    p = s.plan(10**9 + 12 * MS)  # 12 steps due, 5 allowed
+    assert (p.n_steps, p.skipped) == (5, 7)
+    assert s.skipped_total == 7 and s.steps_total == 5
+    assert s.plan(10**9 + 13 * MS).n_steps == 1  # re-anchored: no debt carried
+    p = s.plan(10**9 + 10 * MS)  # clock went backwards
+    assert p.jumped_back and p.n_steps == 0 and s.clock_jumps_back == 1
+    assert s.plan(10**9 + 12 * MS).n_steps == 2
+    with pytest.raises(ValueError):
+        StepScheduler(0.0, 5)
+    with pytest.raises(ValueError):
+        s.set_max_catchup_steps(0)
+
+
+def test_command_set_keeps_the_last_good_value() -> None:
+    c = CommandSet([CommandSpec("activation", "activation", "", 0.0, 1.0),
+                    CommandSpec("length_cmd", "length_cmd_nm", "nm", 500.0, 2500.0,
+                                initial=1160.0)])
+    c.set("activation", 0.5)
+    c.set("length_cmd", 1170.0)
+    for bad in (math.nan, math.inf, -0.01, 1.01):
+        with pytest.raises(CommandRejected, match="activation"):
+            c.set("activation", bad)
+    for bad in (math.nan, -math.inf, 499.0, 2501.0):
+        with pytest.raises(CommandRejected, match="length_cmd"):
+            c.set("length_cmd", bad)
+    assert c.snapshot() == {"activation": 0.5, "length_cmd_nm": 1170.0}
+    assert c.rejected_total == 8
+    with pytest.raises(ValueError):
+        c.set_range("length_cmd", 600.0, 600.0)
+    with pytest.raises(CommandRejected):
+        CommandSet([CommandSpec("length_cmd", "length_cmd_nm", "nm", 500.0, 2500.0,
+                                initial=3000.0)])
+
+
+def test_throttled_reporter_counts_what_it_suppresses() -> None:
+    now = [0.0]
+    out: list[str] = []
+    r = ThrottledReporter(1.0, out.append, clock=lambda: now[0])
+    assert r.report("a")
+    assert not r.report("b") and not r.report("c")
+    now[0] = 1.5
+    assert r.report("d")
+    assert out == ["a", "d (2 similar message(s) suppressed)"] and r.total == 4
+
+
+
+
+# ------------------------------------------------------------------ the muscle loop
+
+
+def _length_loop(**kw) -> MuscleLoop:
+    drv = MuscleDriver(DriverConfig(initial_hs_length_nm=1160.0, backend="numpy"))
+    cmds = CommandSet([CommandSpec("activation", "activation", "", 0.0, 1.0),
+                       CommandSpec("length_cmd", "length_cmd_nm", "nm", 500.0, 2500.0,
+                                   initial=1160.0)])
+    return MuscleLoop(drv, cmds, 0.001, **kw)
+
+
+def test_loop_tick_runs_the_due_steps_with_the_commands_taken_before_the_clock() -> None:
+    loop = _length_loop(area_m2=2e-4)
+    hs = HalfSarcomere("thesis", 1160.0, backend="numpy")
+    assert loop.state_kind == "half_sarcomere" and loop.output_keys[0] == "force"
+    assert loop.tick(lambda: 10**9).steps == 0  # anchors
+    loop.commands.set("activation", 1.0)
+    seen = []
+
+    def clock() -> int:  # a command stored while the clock is read is for the next tick
+        loop.commands.set("length_cmd", 1170.0)
+        seen.append(1)
+        return 10**9 + 3 * MS
+
+    res = loop.tick(clock, record=True)
+    for _ in range(3):
+        r = hs.step(0.001, 1.0, 1160.0)
+    assert res.steps == 3 and res.values == (r.force * 2e-4, r.f_bound, r.slack, r.hs_length)
+    rec = res.record
+    assert (rec.first_step_index, rec.n_steps, rec.f_act, rec.cmd_length_nm,
+            rec.reset_flag) == (0, 3, 1.0, 1160.0, 1)
+    res = loop.tick(lambda: 10**9 + 4 * MS, record=True)
+    r = hs.step(0.001, 1.0, 1170.0)
+    assert res.values[3] == r.hs_length == 1170.0 and res.record.reset_flag == 0
+    assert res.record.first_step_index == 3 and loop.ticks == 2
+    assert loop.tick(lambda: 10**9 + 4 * MS).steps == 0  # nothing due
+    loop.reset(10**9 + 5 * MS)
+    assert loop.commands.snapshot() == {"activation": 0.0, "length_cmd_nm": 1160.0}
+    res = loop.tick(lambda: 10**9 + 6 * MS, record=True)
+    assert res.record.reset_flag == 1 and res.record.first_step_index == 0
+
+
+def _ticks(loop: MuscleLoop, plan: list[tuple[int, dict[str, float]]]):
+    """Run ticks of n steps each with the given commands; per-tick values and records."""
+    t, out, recs = 10**9, [], []
+    loop.tick(lambda: t)
+    for n, cmds in plan:
+        for topic, value in cmds.items():
+            loop.commands.set(topic, value)
+        t += n * MS
+        res = loop.tick(lambda t=t: t, record=True)
+        out.append(res.values)
+        recs.append(res.record)
+    return out, recs
+
+
+@pytest.mark.parametrize("kind", ["length", "force"])
+def test_loop_replay_of_its_own_ticks_is_bit_identical(kind) -> None:
+    """What the replay runs (MuscleLoop.replay: blocks of HalfSarcomere.run in the plain
+    mode, tick by tick otherwise) gives exactly the floats the ticks published."""
+    rng = np.random.default_rng(5)
+
+    def make() -> MuscleLoop:
+        if kind == "length":
+            return _length_loop()
+        drv = MuscleDriver(DriverConfig(mode="force", initial_hs_length_nm=1160.0,
+                                        backend="numpy"))
+        cmds = CommandSet([CommandSpec("activation", "activation", "", 0.0, 1.0),
+                           CommandSpec("force_cmd", "force_cmd", "N m^-2", 0.0, math.inf)])
+        return MuscleLoop(drv, cmds, 0.001)
+
+    side = "length_cmd" if kind == "length" else "force_cmd"
+    plan = []
+    for k in range(300):
+        v = 1160.0 + 30.0 * math.sin(k / 20.0) if kind == "length" else 4e4 + 2e4 * (k % 50 > 25)
+        plan.append((int(rng.integers(1, 4)), {"activation": 1.0 if k > 10 else 0.2, side: v}))
+    values, recs = _ticks(make(), plan)
+    fresh = make()
+    n = np.array([r.n_steps for r in recs])
+    cmd_cols = {name: np.array([r.commands[name] for r in recs])
+                for name in recs[0].commands}
+    out = fresh.replay(n, cmd_cols, np.array([r.reset_flag == 1 for r in recs]),
+                       np.zeros(len(recs)))
+    for i, key in enumerate(fresh.output_keys):
+        got = np.array([v[i] for v in values])
+        assert np.array_equal(out[key], got), key

@@ -1,0 +1,1 @@
+"""The ``xbridge`` command line: one module per subcommand."""

@@ -1,0 +1,1 @@
+"""The thesis's experiments and the extension experiments, with their figures."""

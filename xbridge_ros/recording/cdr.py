@@ -1,0 +1,118 @@
+"""CDR encoding and decoding of the recorded message types (std_msgs Float64, Bool,
+Float64MultiArray), byte-identical to what rclpy publishes."""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from .errors import RecordingError
+from .msgdefs import BOOL, FLOAT64, FLOAT64_MULTI_ARRAY
+
+#
+# XCDR1 little-endian: 4-byte encapsulation header 00 01 00 00, then the payload with alignment
+# relative to the payload start. Padding bytes are written as zeros. Packing the header as the
+# little-endian uint32 256 lets one struct call write header and payload.
+
+_CDR_LE = 0x0100  # bytes 00 01 00 00 read as a little-endian uint32
+_F64 = struct.Struct("<Id")
+_BOOL_TRUE = b"\x00\x01\x00\x00\x01\x00\x00\x00"
+_BOOL_FALSE = b"\x00\x01\x00\x00\x00\x00\x00\x00"
+_F64MA_HEAD = struct.Struct("<IIIII")  # header, dim length 0, data_offset 0, n, 4 pad bytes
+
+
+def encode_float64(value: float) -> bytes:
+    """Return the CDR bytes of ``std_msgs/msg/Float64(data=value)`` (12 bytes)."""
+    return _F64.pack(_CDR_LE, value)
+
+
+def encode_bool(value: bool) -> bytes:
+    """Return the CDR bytes of ``std_msgs/msg/Bool(data=value)`` (8 bytes, as Fast-CDR pads)."""
+    return _BOOL_TRUE if value else _BOOL_FALSE
+
+
+_F64MA_EMPTY = _F64MA_HEAD.pack(_CDR_LE, 0, 0, 0, 0)[:16]
+
+
+def encode_float64_multi_array(values: Sequence[float] | np.ndarray) -> bytes:
+    """Return the CDR bytes of ``std_msgs/msg/Float64MultiArray`` with an empty layout.
+
+    Identical to rclpy (Fast-CDR) output except for one case: for an *empty* data sequence
+    Fast-CDR still appends the 4 bytes that would align float64 elements, which rosbags
+    rejects ("CDR message size mismatch"); they are omitted here (16 bytes instead of 20).
+    rclpy, rosbags and mcap_ros2 all decode both forms.
+    """
+    if isinstance(values, np.ndarray):
+        flat = np.ascontiguousarray(values, dtype="<f8").reshape(-1)
+        if not flat.size:
+            return _F64MA_EMPTY
+        return _F64MA_HEAD.pack(_CDR_LE, 0, 0, flat.size, 0) + flat.tobytes()
+    n = len(values)
+    if not n:
+        return _F64MA_EMPTY
+    return _F64MA_HEAD.pack(_CDR_LE, 0, 0, n, 0) + struct.pack(f"<{n}d", *values)
+
+
+def _endian(data: bytes) -> str:
+    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+        raise RecordingError("not a CDR-encoded message (bad encapsulation header)")
+    return "<" if data[1] == 1 else ">"
+
+
+def decode_float64(data: bytes) -> float:
+    """Decode CDR ``std_msgs/msg/Float64`` bytes to a float."""
+    try:
+        return struct.unpack_from(_endian(data) + "d", data, 4)[0]
+    except struct.error:
+        raise RecordingError("truncated std_msgs/msg/Float64 message") from None
+
+
+def decode_bool(data: bytes) -> bool:
+    """Decode CDR ``std_msgs/msg/Bool`` bytes to a bool."""
+    _endian(data)
+    if len(data) < 5:
+        raise RecordingError("truncated std_msgs/msg/Bool message")
+    return data[4] != 0
+
+
+def decode_float64_multi_array(data: bytes) -> tuple[float, ...]:
+    """Decode CDR ``std_msgs/msg/Float64MultiArray`` bytes to the tuple of its ``data`` floats.
+
+    Any layout (dimensions, data_offset) is parsed and ignored.
+    """
+    e = _endian(data)
+    payload = memoryview(data)[4:]
+    try:
+        off = 0
+        (ndim,) = struct.unpack_from(e + "I", payload, off)
+        off += 4
+        for _ in range(ndim):
+            (slen,) = struct.unpack_from(e + "I", payload, off)
+            off = (off + 4 + slen + 3) & ~3
+            off += 8  # size, stride
+        off += 4  # data_offset
+        (n,) = struct.unpack_from(e + "I", payload, off)
+        off += 4
+        if not n:
+            return ()
+        off = (off + 7) & ~7
+        if off + 8 * n > len(payload):
+            raise struct.error("short buffer")
+        return struct.unpack_from(f"{e}{n}d", payload, off)
+    except struct.error:
+        raise RecordingError("truncated std_msgs/msg/Float64MultiArray message") from None
+
+
+ENCODERS: dict[str, Callable[[Any], bytes]] = {
+    FLOAT64: encode_float64,
+    BOOL: encode_bool,
+    FLOAT64_MULTI_ARRAY: encode_float64_multi_array,
+}
+DECODERS: dict[str, Callable[[bytes], Any]] = {
+    FLOAT64: decode_float64,
+    BOOL: decode_bool,
+    FLOAT64_MULTI_ARRAY: decode_float64_multi_array,
+}

@@ -1,0 +1,458 @@
+"""The crash-safe rosbag2 MCAP writer (see the package docstring)."""
+
+from __future__ import annotations
+
+import operator
+import os
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import CompressionType, Writer
+
+from .cdr import ENCODERS
+from .errors import RecordingError
+from .msgdefs import SUPPORTED_TYPES, TYPE_HASHES, normalize_type, schema_text
+from .qos import qos_list
+from .rosbag2_yaml import dump_yaml
+
+#: Version of the rosbag2 bag metadata (``metadata.yaml``) written.
+ROSBAG2_METADATA_VERSION = 9
+
+def _finish_chunk(writer: Writer) -> None:
+    """Make the MCAP writer close its current chunk and hand all bytes to the output stream.
+
+    mcap 1.6 added the public ``Writer.flush()`` for this (a chunk without messages is kept
+    open). Earlier releases only have the private, name-mangled ``__finalize_chunk``; this is
+    the single place that falls back to it (private API: re-check on mcap upgrades).
+    """
+    flush = getattr(writer, "flush", None)
+    if flush is not None:
+        flush()
+    else:  # pragma: no cover - old mcap releases only
+        writer._Writer__finalize_chunk()
+
+
+class _Topic:
+    """Per-topic writer state."""
+
+    __slots__ = ("channel_id", "count", "encode", "first_ns", "last_ns", "msg_type", "qos",
+                 "topic")
+
+    def __init__(self, topic: str, msg_type: str, channel_id: int, qos: list[dict[str, Any]]):
+        self.topic = topic
+        self.msg_type = msg_type
+        self.channel_id = channel_id
+        self.encode = ENCODERS[msg_type]
+        self.qos = qos
+        self.count = 0
+        self.first_ns = -1
+        self.last_ns = -1
+
+
+_OPEN, _CLOSED = "open", "closed"
+_COMPRESSION = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+    None: CompressionType.NONE,
+}
+
+
+class RecordingWriter:
+    """Record std_msgs messages to an MCAP file that rosbag2, rosbags and Foxglove can open.
+
+    Args:
+        path: bag directory (``layout="bag"``) or ``.mcap`` file (``layout="file"``).
+        topics: topics to register at open, ``{topic: msg_type}``; more via :meth:`add_topic`.
+        metadata: extra metadata records ``{name: {key: value}}`` (all ``str``), written and
+            flushed to the OS at open time. The name ``rosbag2`` is reserved.
+        qos: default offered QoS for topics (see :func:`qos_profiles_yaml`); ``None`` means
+            reliable / volatile / keep-last depth 10.
+        flush_interval_s: maximum wall time in seconds between chunk flushes to the OS.
+        layout: ``"bag"``, ``"file"`` or ``"auto"`` (``"file"`` iff ``path`` ends in .mcap).
+        compression: chunk compression, ``"zstd"``, ``"lz4"`` or ``"none"``.
+        chunk_size: uncompressed chunk size in bytes that also triggers a chunk flush.
+        fsync: also ``os.fsync`` on every interval flush (power-loss safety, slower).
+        overwrite: replace an existing recording instead of raising ``RecordingError``.
+        clock: wall-time source in seconds used for the flush interval (tests inject one).
+
+    Log times passed to the ``write*`` methods are integer ns on the caller's clock and must not
+    decrease on a topic. The writer is thread-safe; writes after :meth:`close` are dropped and
+    counted in :attr:`messages_dropped` (so a timer racing a shutdown does not raise).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        topics: Mapping[str, str] | None = None,
+        *,
+        metadata: Mapping[str, Mapping[str, str]] | None = None,
+        qos: Any = None,
+        flush_interval_s: float = 0.5,
+        layout: str = "auto",
+        compression: str | None = "zstd",
+        chunk_size: int = 1024 * 1024,
+        fsync: bool = False,
+        overwrite: bool = False,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._state = "opening"  # close() is a no-op until the file is set up
+        path = Path(path)
+        if layout == "auto":
+            layout = "file" if path.suffix == ".mcap" else "bag"
+        if layout == "bag":
+            self.bag_dir: Path | None = path
+            self.mcap_path = path / f"{path.resolve().name}_0.mcap"
+        elif layout == "file":
+            self.bag_dir = None
+            self.mcap_path = path
+        else:
+            raise ValueError(f"layout must be 'bag', 'file' or 'auto', not {layout!r}")
+        if compression not in _COMPRESSION:
+            raise ValueError(f"compression must be 'zstd', 'lz4' or 'none', not {compression!r}")
+        if not flush_interval_s > 0:
+            raise ValueError("flush_interval_s must be > 0")
+        extra = _check_metadata(metadata or {})
+        for topic, msg_type in (topics or {}).items():
+            if normalize_type(msg_type) not in ENCODERS:
+                raise RecordingError(f"unsupported message type {msg_type} for {topic!r}")
+        self.flush_interval_s = float(flush_interval_s)
+        self.messages_dropped = 0
+        self._default_qos = qos_list(qos)
+        self._fsync = fsync
+        self._clock = clock
+        self._lock = threading.RLock()
+        self._busy = False
+        self._close_requested = False
+        self._topics: dict[str, _Topic] = {}
+        self._schema_ids: dict[str, int] = {}
+        self._message_count = 0
+
+        existing = [p for p in (self.mcap_path, self.metadata_yaml_path) if p and p.exists()]
+        if existing and not overwrite:
+            raise RecordingError(f"recording already exists: {existing[0]} (pass overwrite=True)")
+        try:
+            if self.bag_dir is not None:
+                self.bag_dir.mkdir(parents=True, exist_ok=True)
+                if self.metadata_yaml_path.exists():
+                    self.metadata_yaml_path.unlink()
+            self._fp = open(self.mcap_path, "wb")  # closed in close()
+        except OSError as exc:
+            raise RecordingError(f"cannot create recording {self.mcap_path}: {exc}") from None
+        try:
+            self._mcap = Writer(
+                self._fp,
+                chunk_size=chunk_size,
+                compression=_COMPRESSION[compression],
+                enable_crcs=True,
+            )
+            self._mcap.start(profile="ros2", library="xbridge_ros.recording")
+            for name, data in extra.items():
+                self._mcap.add_metadata(name, data)
+            for topic, msg_type in (topics or {}).items():
+                self._add_topic_locked(topic, msg_type, None)
+            self._fp.flush()
+            if fsync:
+                os.fsync(self._fp.fileno())
+        except BaseException:
+            self._fp.close()
+            raise
+        self._state = _OPEN
+        self._next_flush = self._clock() + self.flush_interval_s
+
+    # -- properties
+
+    @property
+    def metadata_yaml_path(self) -> Path | None:
+        """``RUN/metadata.yaml`` for the bag layout (written at close), else ``None``."""
+        return None if self.bag_dir is None else self.bag_dir / "metadata.yaml"
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` has finished."""
+        return self._state is _CLOSED
+
+    @property
+    def message_count(self) -> int:
+        """Number of messages written so far."""
+        return self._message_count
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """Registered topics, ``{topic: msg_type}``."""
+        return {t: s.msg_type for t, s in self._topics.items()}
+
+    # -- registration
+
+    def add_topic(self, topic: str, msg_type: str, qos: Any = None) -> None:
+        """Register ``topic`` with ``msg_type`` (one of :data:`SUPPORTED_TYPES`).
+
+        ``qos`` overrides the writer's default offered QoS for this topic. Registering the same
+        topic again with the same type is a no-op; with another type it raises RecordingError.
+        """
+        with self._lock:
+            self._begin_call()
+            try:
+                self._add_topic_locked(topic, msg_type, qos)
+            finally:
+                self._end_call()
+
+    def _add_topic_locked(self, topic: str, msg_type: str, qos: Any) -> None:
+        msg_type = normalize_type(msg_type)
+        known = self._topics.get(topic)
+        if known is not None:
+            if known.msg_type != msg_type:
+                raise RecordingError(
+                    f"topic {topic!r} is already registered as {known.msg_type}, not {msg_type}"
+                )
+            return
+        if msg_type not in ENCODERS:
+            raise RecordingError(
+                f"unsupported message type {msg_type} for {topic!r} "
+                f"(supported: {', '.join(SUPPORTED_TYPES)})"
+            )
+        schema_id = self._schema_ids.get(msg_type)
+        if schema_id is None:
+            text = schema_text(msg_type).encode("utf-8")
+            schema_id = self._mcap.register_schema(msg_type, "ros2msg", text)
+            self._schema_ids[msg_type] = schema_id
+        profiles = self._default_qos if qos is None else qos_list(qos)
+        channel_id = self._mcap.register_channel(
+            topic,
+            "cdr",
+            schema_id,
+            {
+                "offered_qos_profiles": dump_yaml(profiles),
+                "topic_type_hash": TYPE_HASHES.get(msg_type, ""),
+            },
+        )
+        self._topics[topic] = _Topic(topic, msg_type, channel_id, profiles)
+
+    # -- writing
+
+    def write(
+        self, topic: str, log_time_ns: int, value: Any, publish_time_ns: int | None = None
+    ) -> None:
+        """Write one message: ``value`` is a float (Float64), bool (Bool) or float sequence /
+        numpy array (Float64MultiArray). ``log_time_ns``/``publish_time_ns`` are integer ns
+        (publish time defaults to the log time)."""
+        with self._lock:
+            if self._busy:  # re-entered, e.g. from a signal handler interrupting a call
+                self.messages_dropped += 1
+                return
+            self._busy = True
+            try:
+                if self._state is not _OPEN:
+                    self.messages_dropped += 1
+                    return
+                self._write_locked(topic, log_time_ns, value, publish_time_ns)
+                if self._clock() >= self._next_flush:
+                    self._flush_locked()
+            finally:
+                self._end_call()
+
+    def write_many(
+        self, log_time_ns: int, items: Mapping[str, Any] | Iterable[tuple[str, Any]]
+    ) -> None:
+        """Write several messages sharing one log time in ns, e.g. the topics of one tick:
+        ``items`` is ``{topic: value}`` or an iterable of ``(topic, value)`` pairs."""
+        pairs = items.items() if isinstance(items, Mapping) else items
+        with self._lock:
+            if self._busy:  # re-entered, e.g. from a signal handler interrupting a call
+                self.messages_dropped += sum(1 for _ in pairs)
+                return
+            self._busy = True
+            try:
+                if self._state is not _OPEN:
+                    self.messages_dropped += sum(1 for _ in pairs)
+                    return
+                for topic, value in pairs:
+                    self._write_locked(topic, log_time_ns, value, None)
+                if self._clock() >= self._next_flush:
+                    self._flush_locked()
+            finally:
+                self._end_call()
+
+    def _write_locked(
+        self, topic: str, log_time_ns: int, value: Any, publish_time_ns: int | None
+    ) -> None:
+        state = self._topics.get(topic)
+        if state is None:
+            raise RecordingError(f"topic {topic!r} is not registered (call add_topic first)")
+        t = operator.index(log_time_ns)
+        if t < state.last_ns or t < 0:
+            if t < 0:
+                raise RecordingError(f"negative log time {t} ns on {topic!r}")
+            raise RecordingError(
+                f"log time goes backwards on {topic!r}: {t} ns after {state.last_ns} ns"
+            )
+        pub = t if publish_time_ns is None else operator.index(publish_time_ns)
+        data = state.encode(value)
+        state.count += 1
+        self._mcap.add_message(state.channel_id, t, data, pub, state.count & 0xFFFFFFFF)
+        if state.first_ns < 0:
+            state.first_ns = t
+        state.last_ns = t
+        self._message_count += 1
+
+    def _begin_call(self) -> None:
+        """Enter a non-write call (lock held): refuse re-entry and use after close."""
+        if self._busy:
+            raise RecordingError("recording writer re-entered while busy")
+        self._busy = True
+        if self._state is not _OPEN:
+            self._end_call()
+            raise RecordingError("recording is closed")
+
+    def _end_call(self) -> None:
+        """Leave a call (lock held); finish a close requested meanwhile by a signal handler."""
+        self._busy = False
+        if self._close_requested:
+            self._close_locked()
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Write one more metadata record now (flushed to the OS immediately)."""
+        checked = _check_metadata({name: data})
+        with self._lock:
+            self._begin_call()
+            try:
+                self._mcap.add_metadata(name, checked[name])
+                self._fp.flush()
+            finally:
+                self._end_call()
+
+    def maybe_flush(self) -> bool:
+        """Flush if ``flush_interval_s`` has elapsed since the last flush; return whether it
+        did. Call it from a timer if writes can pause for long."""
+        with self._lock:
+            if self._busy:
+                return False
+            self._busy = True
+            try:
+                if self._state is not _OPEN or self._clock() < self._next_flush:
+                    return False
+                self._flush_locked()
+                return True
+            finally:
+                self._end_call()
+
+    def flush(self) -> None:
+        """Finalize the current chunk now and flush it to the OS (and disk if ``fsync``)."""
+        with self._lock:
+            if self._busy:
+                return
+            self._busy = True
+            try:
+                if self._state is _OPEN:
+                    self._flush_locked()
+            finally:
+                self._end_call()
+
+    def _flush_locked(self) -> None:
+        _finish_chunk(self._mcap)
+        self._fp.flush()
+        if self._fsync:
+            os.fsync(self._fp.fileno())
+        self._next_flush = self._clock() + self.flush_interval_s
+
+    # -- closing
+
+    def close(self) -> None:
+        """Finish the file (summary, ``rosbag2`` record, ``metadata.yaml``) and close it.
+
+        Idempotent. Safe from a signal handler: if the handler interrupted a write on this
+        thread, the close is completed as soon as that write returns.
+        """
+        with self._lock:
+            if self._state is not _OPEN:
+                return
+            if self._busy:
+                self._close_requested = True
+                return
+            self._close_locked()
+
+    def _close_locked(self) -> None:
+        if self._state is not _OPEN:
+            return
+        self._state = _CLOSED
+        self._close_requested = False
+        try:
+            try:
+                self._mcap.add_metadata(
+                    "rosbag2", {"serialized_metadata": dump_yaml(self._bag_metadata()) + "\n"}
+                )
+                self._mcap.finish()
+                self._fp.flush()
+                os.fsync(self._fp.fileno())
+            finally:
+                self._fp.close()
+            if self.metadata_yaml_path is not None:
+                text = dump_yaml({"rosbag2_bagfile_information": self._bag_metadata()}) + "\n"
+                tmp = self.metadata_yaml_path.with_name("metadata.yaml.tmp")
+                tmp.write_text(text, encoding="utf-8")
+                os.replace(tmp, self.metadata_yaml_path)
+        except OSError as exc:
+            raise RecordingError(f"cannot finish recording {self.mcap_path}: {exc}") from None
+
+    def _bag_metadata(self) -> dict[str, Any]:
+        """rosbag2 BagMetadata (version 9) of what was written; times in ns."""
+        firsts = [s.first_ns for s in self._topics.values() if s.count]
+        start = min(firsts) if firsts else 0
+        end = max((s.last_ns for s in self._topics.values() if s.count), default=0)
+        duration = end - start if firsts else 0
+        name = self.mcap_path.name
+        return {
+            "version": ROSBAG2_METADATA_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": self._message_count,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": s.topic,
+                        "type": s.msg_type,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": s.qos,
+                        "type_description_hash": TYPE_HASHES.get(s.msg_type, ""),
+                    },
+                    "message_count": s.count,
+                }
+                for s in self._topics.values()
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [name],
+            "files": [
+                {
+                    "path": name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": self._message_count,
+                }
+            ],
+            "custom_data": {},
+            "ros_distro": os.environ.get("ROS_DISTRO", ""),
+        }
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+def _check_metadata(metadata: Mapping[str, Mapping[str, str]]) -> dict[str, dict[str, str]]:
+    out: dict[str, dict[str, str]] = {}
+    for name, data in metadata.items():
+        if not isinstance(name, str) or name == "rosbag2":
+            raise ValueError(f"invalid metadata record name {name!r} ('rosbag2' is reserved)")
+        if not isinstance(data, Mapping) or not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in data.items()
+        ):
+            raise TypeError(f"metadata record {name!r} must be a dict[str, str]")
+        out[name] = dict(data)
+    return out

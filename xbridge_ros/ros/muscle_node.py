@@ -1,0 +1,650 @@
+"""muscle_node: the half-sarcomere model as a live ROS 2 sensor/actuator.
+
+The node steps one :class:`~xbridge_ros.core.driver.MuscleDriver` in the mode its
+parameters choose (``mode``: length | mtu | force; ``activation_input``: direct |
+calcium; ``spindle_enabled``). In the default (length, direct, no spindle) it
+subscribes ``activation`` and ``length_cmd`` (std_msgs/Float64; fraction 0..1 and
+half-sarcomere length in nm); publishes once per tick that ran steps ``force``
+(std_msgs/Float64, N m^-2, or N when ``cross_section_area_m2`` > 0),
+``bound_fraction`` (Float64), ``slack`` (std_msgs/Bool) and ``hs_length`` (Float64,
+nm). Other modes replace ``activation`` by ``calcium`` (mol/L) and ``length_cmd`` by
+``mtu_length_cmd`` (m) or ``force_cmd`` (in the unit of ``force``), add
+``fiber_length``/``tendon_length`` (m, mtu) and, with the spindle, take
+``gamma_dynamic``/``gamma_static`` (0..1) and publish ``spindle/ia_rate`` and
+``spindle/ii_rate`` (spikes/s); see :func:`mode_topics`. Service ``~/reset``
+(std_srvs/Trigger); ``~/record`` (std_srvs/SetBool) starts and stops an MCAP recording
+(:mod:`xbridge_ros.recording.recorder`). All topic names are relative, so a namespace or
+remapping places many muscles in one graph. See docs/muscle_node.md.
+
+Timing: a tick at ``publish_rate_hz`` runs the model steps that are due on the node
+clock (wall time, or ``/clock`` under ``use_sim_time``; see :mod:`xbridge_ros.runtime.scheduler`),
+all with the commands held at the start of the tick, and then publishes the outputs of
+the last step once. The tick comes from a thread of the node's own on the wall clock
+(``tick_source`` auto/thread, :class:`~xbridge_ros.runtime.ticker.WallTicker`; it starts when the
+node is first spun) or from an rclpy timer (``tick_source`` timer, and always under
+``use_sim_time``, where ticks follow ``/clock``). Ticks, services, parameter changes and
+recorder writes hold one lock, so they never interleave; a command callback stores its
+value without it (one dict store, which the tick copies: both atomic under the GIL).
+
+Command holding (the sentence of the docs): every model step of a tick uses the
+commands (activation or calcium, length, MTU length or force, gammas) of the latest
+valid messages received before that tick started; a message arriving while a tick
+runs takes effect at the next tick.
+
+Recording hooks: objects added with :meth:`MuscleNode.add_recorder` receive every
+received command, every applied :class:`~xbridge_ros.runtime.scheduler.TickRecord` and every
+published output, each with the node clock time in ns, and are closed on shutdown.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import statistics
+import sys
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool, Float64
+from std_srvs.srv import Trigger
+
+from ..core.driver import DriverConfig, MuscleDriver
+from ..core.model import HalfSarcomere
+from ..recording import RecordingError
+from ..runtime.commands import CommandRejected
+from ..runtime.loop import MuscleLoop
+from ..runtime.muscle_config import MuscleConfigError, build_loop
+from ..runtime.scheduler import TickRecord
+from ..runtime.throttle import ThrottledReporter
+from ..runtime.ticker import WallTicker
+from .muscle_parameters import EXECUTORS, MUSCLE_PARAMETERS, TICK_SOURCES
+from .node_process import run_node
+from .parameters import declare_parameters, undeclared_overrides
+from .recording_control import RecordingControl
+
+NODE_NAME = "muscle"
+#: Minimum time between two warnings of the same kind, s.
+WARN_INTERVAL_S = 1.0
+_RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE,
+                "best_effort": ReliabilityPolicy.BEST_EFFORT}
+#: Tick statistics kept for the shutdown summary (most recent ticks).
+_STATS_LEN = 200_000
+#: The node's parameter table (:mod:`xbridge_ros.ros.muscle_parameters`).
+PARAMETERS = MUSCLE_PARAMETERS
+
+
+class NodeStartupError(RuntimeError):
+    """The node's parameters do not describe a runnable muscle; the message says why."""
+
+
+class MuscleRecorder(Protocol):
+    """What :meth:`MuscleNode.add_recorder` expects (the MCAP recorder implements it).
+
+    All ``t_ns`` are node clock times, ns.
+    """
+
+    def on_command(self, t_ns: int, topic: str, value: float, accepted: bool,
+                   reason: str) -> None:
+        """A command message arrived on a command topic (``activation``, ``length_cmd``...)."""
+
+    def on_tick_applied(self, record: TickRecord) -> None:
+        """A tick ran ``record.n_steps`` steps (called before its outputs are published)."""
+
+    def on_outputs(self, t_ns: int, outputs: dict[str, Any]) -> None:
+        """The outputs of the last step of a tick were published (output key -> value,
+        see :func:`xbridge_ros.recording.recorder.published_outputs`)."""
+
+    def close(self) -> None:
+        """The node shuts down; flush and close (must be idempotent)."""
+
+
+class MuscleNode(Node):
+    """The virtual muscle node (see the module docstring and docs/muscle_node.md).
+
+    The node is entities and callbacks around one :class:`MuscleLoop`: command callbacks
+    validate and store into the loop's command set; each tick (thread or timer) runs
+    :meth:`MuscleLoop.tick` and publishes what it returns; recording is a
+    :class:`RecordingControl`.
+
+    Args:
+        node_name: ROS node name (default ``muscle``).
+        destroy_on_error: destroy the node before raising NodeStartupError.
+        **kwargs: passed to :class:`rclpy.node.Node` (``context``, ``namespace``,
+            ``cli_args``, ``parameter_overrides``, ...).
+
+    Raises:
+        NodeStartupError: a parameter is invalid (the node is destroyed first).
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, *, destroy_on_error: bool = True,
+                 **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        try:
+            self._setup()
+        except NodeStartupError:
+            if destroy_on_error:  # the executable exits instead (see node_process)
+                self.destroy_node()
+            raise
+
+    # ------------------------------------------------------------------ set-up
+    def _setup(self) -> None:
+        v = declare_parameters(self, PARAMETERS.values(), NodeStartupError)
+        log = self.get_logger()
+        unknown = undeclared_overrides(self, ("use_sim_time",))
+        if unknown:
+            log.warning(f"ignoring unknown parameter(s) {', '.join(unknown)} (not parameters "
+                        f"of muscle_node; a typo? see docs/muscle_node.md)")
+        #: Whether the node runs on /clock (fixed for the node's life).
+        self.use_sim_time = bool(self.get_parameter("use_sim_time").value)
+        sim = self.use_sim_time
+        if v["qos_reliability"] not in _RELIABILITY:
+            raise NodeStartupError(
+                f"parameter qos_reliability={v['qos_reliability']!r} must be one of "
+                f"{', '.join(_RELIABILITY)}")
+        if v["executor"] not in EXECUTORS:
+            raise NodeStartupError(f"parameter executor={v['executor']!r} must be one of "
+                                   f"{', '.join(EXECUTORS)}")
+        if v["executor"] == "events" and sim:
+            raise NodeStartupError("parameter executor='events' works on the wall clock "
+                                   "only; use single_threaded with use_sim_time")
+        #: The executor :func:`main` spins the node with: ``single_threaded`` or
+        #: ``events`` (``auto`` resolved: events on the wall clock, where the tick thread
+        #: then shares the interpreter with an executor that takes each command in C++;
+        #: with the SingleThreadedExecutor a 1 kHz command stream costs ~0.15 ms of
+        #: Python per message and doubles the tick jitter).
+        self.executor_kind = str(v["executor"])
+        if self.executor_kind == "auto":
+            self.executor_kind = "single_threaded" if sim else "events"
+        if v["tick_source"] not in TICK_SOURCES:
+            raise NodeStartupError(f"parameter tick_source={v['tick_source']!r} must be one "
+                                   f"of {', '.join(TICK_SOURCES)}")
+        if v["tick_source"] == "thread" and sim:
+            raise NodeStartupError("parameter tick_source='thread' ticks on the wall clock "
+                                   "only; use timer (or auto) with use_sim_time")
+        #: What drives the ticks: "thread" (WallTicker) or "timer" (rclpy timer).
+        self.tick_source = "timer" if v["tick_source"] == "timer" or sim else "thread"
+        #: Held by ticks, services, parameter changes and recorder writes (the tick
+        #: thread and the executor's callbacks run concurrently).
+        self._lock = threading.RLock()
+        #: The exception that stopped the tick thread, or None.
+        self.tick_error: BaseException | None = None
+        try:
+            self._loop = build_loop(v, sim_time=sim)
+        except MuscleConfigError as exc:
+            raise NodeStartupError(str(exc)) from None
+        loop = self._loop
+        self._cmd = loop.commands
+        self._initial_length = float(v["initial_length_nm"])
+        cfg = loop.config
+        self._mode, self._act_input, self._spindle = cfg.mode, cfg.activation, cfg.spindle
+
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(v["qos_depth"]),
+                         reliability=_RELIABILITY[v["qos_reliability"]],
+                         durability=DurabilityPolicy.VOLATILE)
+        self._recorders: list[MuscleRecorder] = []
+        self._tick_intervals_ns: deque[int] = deque(maxlen=_STATS_LEN)
+        self._tick_work_ns: deque[int] = deque(maxlen=_STATS_LEN)
+        self._last_tick_mono: int | None = None
+        self._closed = False
+
+        self._warn_skip = ThrottledReporter(WARN_INTERVAL_S, log.warning)
+        self._warn_clock = ThrottledReporter(WARN_INTERVAL_S, log.warning)
+        # warning, like every other reporter: rclpy refuses two severities from one call site
+        self._warn_model = ThrottledReporter(WARN_INTERVAL_S, log.warning)
+
+        # output key -> (publisher, message); published in the loop's output order
+        self._pubs: dict[str, tuple[Any, Any]] = {}
+        for key in loop.output_keys:
+            typ = Bool if key == "slack" else Float64
+            self._pubs[key] = (self.create_publisher(typ, key, qos), typ())
+        self._pub_force = self._pubs["force"][0]
+        self._pub_keys = loop.output_keys
+        self._pub_list = tuple(self._pubs.values())
+        self._warn_cmd: dict[str, ThrottledReporter] = {}
+        for topic in loop.command_keys:
+            self._warn_cmd[topic] = ThrottledReporter(WARN_INTERVAL_S, log.warning)
+            self.create_subscription(Float64, topic, self._command_callback(topic), qos)
+        self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
+        self._clock = self.get_clock()
+        if self.tick_source == "thread":
+            # the node's wall clock (ROS_TIME without sim time = the system clock,
+            # CLOCK_REALTIME) read without rclpy's Time object: the cheaper tick
+            self._now_ns = time.time_ns
+        else:
+            self._now_ns = lambda: self._clock.now().nanoseconds
+        period_ns = int(round(1e9 / float(v["publish_rate_hz"])))
+        self._start_timer = None
+        if self.tick_source == "thread":
+            self._timer = WallTicker(period_ns, self._on_timer, self._lock,
+                                     on_error=self._on_tick_error,
+                                     name=f"{self.get_name()}_tick")
+            # the thread starts when an executor first spins the node (like a timer)
+            self._start_timer = self.create_timer(0.001, self._start_ticking)
+        else:
+            self._timer = self.create_timer(period_ns * 1e-9, self._locked(self._on_timer))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._locked(self._apply_parameters))
+
+        self._recording = RecordingControl(
+            self, loop, initial_activation=float(v["initial_activation"]), qos=qos,
+            outputs={key: pub.topic_name for key, (pub, _msg) in self._pubs.items()},
+            locked=self._locked)
+        if v["record_path"]:
+            try:
+                self._recording.start(v["record_path"])
+            except RecordingError as exc:
+                raise NodeStartupError(f"record_path: {exc}") from None
+        force_unit = "N" if loop.area_m2 > 0 else "N m^-2"
+        log.info(
+            f"muscle ready: mode {self._mode}, activation {self._act_input}, spindle "
+            f"{'on' if self._spindle else 'off'}, dt={loop.dt_s} s, tick "
+            f"{v['publish_rate_hz']} Hz, params "
+            f"{v['params_file'] or 'preset ' + v['preset']}, L={self._initial_length} nm, "
+            f"commands {', '.join(loop.command_keys)}, force in {force_unit}, "
+            f"sim time {'on' if sim else 'off'}")
+
+    # -------------------------------------------------------------- recording
+    def add_recorder(self, recorder: MuscleRecorder) -> None:
+        """Attach a recorder (see :class:`MuscleRecorder`); it is closed by :meth:`close`."""
+        with self._lock:
+            self._recorders.append(recorder)
+
+    def remove_recorder(self, recorder: MuscleRecorder) -> None:
+        """Detach a recorder without closing it (nothing if it is not attached)."""
+        with self._lock:
+            if recorder in self._recorders:
+                self._recorders.remove(recorder)
+
+    # --------------------------------------------------------------- commands
+    def _command(self, topic: str, value: float) -> None:
+        if not self._recorders:
+            self._hold(topic, value)
+            return
+        # while recording, store and record under the lock together, so that no tick
+        # runs between them: the command log stays in cause-and-effect order with the
+        # tick records (a tick that used a command is logged after it)
+        with self._lock:
+            ok, reason = self._hold(topic, value)
+            t_ns = self._clock.now().nanoseconds
+            for r in self._recorders:
+                r.on_command(t_ns, topic, float(value), ok, reason)
+
+    def _hold(self, topic: str, value: float) -> tuple[bool, str]:
+        """Validate and hold one command; (accepted, reason if rejected)."""
+        try:
+            self._cmd.set(topic, value)
+            ok, reason = True, ""
+        except CommandRejected as exc:
+            ok, reason = False, str(exc)
+            spec = self._cmd.spec(topic)
+            held = self._cmd.values[spec.name]
+            unit = f" {spec.unit}" if spec.unit else ""
+            self._warn_cmd[topic].report(
+                f"rejected {topic} command: {reason}; keeping the last good value "
+                f"({topic} {held!r}{unit}; {self._cmd.rejected_total} rejected so far)")
+        return ok, reason
+
+    def _command_callback(self, topic: str):
+        # Without the lock unless recording: holding a value is one dict store (the tick
+        # copies the dict, both atomic under the GIL), and a command flood must not take
+        # the lock from the tick thread message by message.
+        def cb(msg: Float64) -> None:
+            self._command(topic, msg.data)
+        return cb
+
+    # ------------------------------------------------------------------- tick
+    def _locked(self, fn: Any) -> Any:
+        """``fn`` wrapped to run with the node's lock held."""
+        lock = self._lock
+
+        @functools.wraps(fn)  # keeps fn's signature: rclpy passes a TimerInfo only if asked
+        def call(*args: Any) -> Any:
+            with lock:
+                return fn(*args)
+        return call
+
+    def _start_ticking(self) -> None:
+        """One-shot timer callback: start the tick thread once the node is spun."""
+        if self._start_timer is not None:
+            self.destroy_timer(self._start_timer)
+            self._start_timer = None
+            if not self._closed:
+                self._timer.start()
+
+    def _on_tick_error(self, exc: BaseException) -> None:
+        """The tick thread raised: log it; :func:`main` then ends the process with it."""
+        self.tick_error = exc
+        self.get_logger().error("tick failed, ticking stopped: " + "".join(
+            traceback.format_exception(exc)).rstrip())
+
+    def _on_timer(self) -> None:
+        t_mono = time.perf_counter_ns()
+        if self._last_tick_mono is not None:
+            self._tick_intervals_ns.append(t_mono - self._last_tick_mono)
+        self._last_tick_mono = t_mono
+        recorders = self._recorders
+        res = self._loop.tick(self._now_ns, bool(recorders))
+        plan = res.plan
+        if plan.jumped_back or plan.skipped or res.unconverged or res.error:
+            self._report(res)
+        if not res.steps:
+            return
+        if recorders:
+            for r in recorders:
+                r.on_tick_applied(res.record)
+        self._publish(res.now_ns, res.values)
+        self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
+
+    def _report(self, res: Any) -> None:
+        """Throttled warnings about a tick: clock jumps, skipped steps, solver, model."""
+        plan, sched, now_ns = res.plan, self._loop.scheduler, res.now_ns
+        if plan.jumped_back:
+            self._warn_clock.report(
+                f"clock went backwards (now {now_ns} ns); re-anchored the step schedule "
+                f"({sched.clock_jumps_back} time(s) so far)")
+        if plan.skipped:
+            self._warn_skip.report(
+                f"tick at {now_ns} ns was {plan.n_steps + plan.skipped} steps behind; ran "
+                f"max_catchup_steps={plan.n_steps}, skipped {plan.skipped} "
+                f"({sched.skipped_total} skipped in total; model time now lags the "
+                f"clock by {sched.skipped_total * self._loop.dt_s:.6g} s)")
+        if res.unconverged:  # force balance (mtu) or force match (force mode) not reached
+            self._warn_model.report(
+                f"{res.unconverged} step(s) of this tick did not converge to solver "
+                f"tolerance (residual {res.residual_N:.3g} N on the last; "
+                f"{self._loop.unconverged_steps} in total)")
+        if res.error:
+            self._warn_model.report(res.error)
+
+    def _publish(self, now_ns: int, values: Sequence[Any]) -> None:
+        """Publish one tick's outputs, ``values`` in the order of the output topics."""
+        for (pub, msg), value in zip(self._pub_list, values):
+            # a topic nobody subscribes to (yet) costs only the count (about a third of
+            # an unmatched publish); DDS would deliver the message to no one anyway
+            if pub.get_subscription_count():
+                msg.data = value
+                pub.publish(msg)
+        if self._recorders:
+            out = dict(zip(self._pub_keys, values))
+            for rec in self._recorders:
+                rec.on_outputs(now_ns, out)
+
+    # ------------------------------------------------------------------ reset
+    def reset_muscle(self) -> int:
+        """Back to the initial state: model at rest (spindle settled again), initial
+        commands, schedule re-anchored.
+
+        Returns the node clock time (ns) of the reset, read after the reset work. Under
+        sim time the schedule is re-anchored at that time (0 before the first ``/clock``:
+        then the next tick anchors); on the wall clock the next tick anchors it (half a
+        step before that tick, see StepScheduler), so that the ticks keep their place
+        midway between step boundaries.
+        """
+        with self._lock:
+            loop = self._loop
+            loop.reset()
+            now_ns = self._clock.now().nanoseconds
+            if self.use_sim_time:
+                loop.scheduler.reset(now_ns)
+            return now_ns
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        now_ns = self.reset_muscle()
+        response.success = True
+        held = ", ".join(f"{k} {v!r}" for k, v in self._cmd.values.items())
+        response.message = (f"reset at {now_ns} ns: L={self._initial_length} nm, "
+                            f"commands {held}, no heads bound")
+        self.get_logger().info(response.message)
+        return response
+
+    # ------------------------------------------------------------- parameters
+    def _validate_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        new = {p.name: p.value for p in params}
+        if "use_sim_time" in new and bool(new["use_sim_time"]) != self.use_sim_time:
+            return SetParametersResult(
+                successful=False,
+                reason="use_sim_time cannot change while the model runs (it would switch the "
+                       "clock the step schedule is anchored to); restart the node")
+        if "cross_section_area_m2" in new and self._mode != "length" \
+                and float(new["cross_section_area_m2"]) != self._loop.area_m2:
+            return SetParametersResult(
+                successful=False,
+                reason=f"cross_section_area_m2 is fixed in mode {self._mode} (the fibre "
+                       f"force and the force_cmd unit depend on it); restart the node")
+        lo = float(new.get("length_cmd_min_nm", self.get_parameter("length_cmd_min_nm").value))
+        hi = float(new.get("length_cmd_max_nm", self.get_parameter("length_cmd_max_nm").value))
+        if not lo < hi:
+            return SetParametersResult(
+                successful=False,
+                reason=f"length_cmd_min_nm={lo} must be < length_cmd_max_nm={hi}")
+        if not lo <= self._initial_length <= hi:
+            return SetParametersResult(
+                successful=False,
+                reason=f"the range [{lo}, {hi}] nm would exclude initial_length_nm="
+                       f"{self._initial_length} (the command restored by ~/reset)")
+        if "publish_rate_hz" in new and not (
+                math.isfinite(new["publish_rate_hz"]) and new["publish_rate_hz"] > 0):
+            return SetParametersResult(successful=False, reason="publish_rate_hz must be > 0")
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: Sequence[Parameter]) -> None:
+        for p in params:
+            if p.name == "publish_rate_hz":
+                self._timer.timer_period_ns = int(round(1e9 / float(p.value)))
+                self._tick_intervals_ns.clear()  # the statistics are per period
+                self._last_tick_mono = None
+            elif p.name == "cross_section_area_m2":
+                self._loop.area_m2 = float(p.value)
+            elif p.name == "max_catchup_steps":
+                self._loop.scheduler.set_max_catchup_steps(int(p.value))
+        names = {p.name for p in params}
+        if names & {"length_cmd_min_nm", "length_cmd_max_nm"} and self._mode == "length":
+            self._cmd.set_range("length_cmd", self.get_parameter("length_cmd_min_nm").value,
+                                self.get_parameter("length_cmd_max_nm").value)
+
+    # ------------------------------------------------------------ statistics
+    @property
+    def loop(self) -> MuscleLoop:
+        """The node's muscle loop (read it between ticks only: under :attr:`lock`)."""
+        return self._loop
+
+    @property
+    def ticks(self) -> int:
+        """Ticks that ran steps since start."""
+        return self._loop.ticks
+
+    @property
+    def unconverged_steps(self) -> int:
+        """Driver steps whose force balance did not converge (mtu and force modes)."""
+        return self._loop.unconverged_steps
+
+    @property
+    def max_steps_per_tick(self) -> int:
+        """The most steps one tick ran."""
+        return self._loop.max_steps_per_tick
+
+    @property
+    def skipped_steps(self) -> int:
+        """Steps dropped by the catch-up bound since start."""
+        return self._loop.scheduler.skipped_total
+
+    @property
+    def rejected_commands(self) -> int:
+        """Command messages rejected since start."""
+        return self._cmd.rejected_total
+
+    @property
+    def held_command(self) -> dict[str, float]:
+        """Driver command name -> value that the next tick will use."""
+        return self._cmd.snapshot()
+
+    @property
+    def lock(self) -> threading.RLock:
+        """The lock every tick holds: hold it to read :attr:`model` or :attr:`driver`
+        between ticks from another thread. With the tick thread, ticks go on until
+        :meth:`close` or ``destroy_node`` (also when the executor stops spinning the
+        node), so in-process users read the model under this lock."""
+        return self._lock
+
+    @property
+    def model(self) -> HalfSarcomere:
+        """The fibre's half-sarcomere model (read it between ticks only: under
+        :attr:`lock`)."""
+        return self._loop.driver.model
+
+    @property
+    def driver(self) -> MuscleDriver | None:
+        """The MuscleDriver the node steps (read it between ticks only: under :attr:`lock`);
+        None in the plain length mode (length, direct, no spindle), which steps :attr:`model`
+        directly."""
+        return None if self._loop.state_kind == "half_sarcomere" else self._loop.driver
+
+    @property
+    def config(self) -> DriverConfig:
+        """The driver configuration the parameters describe (also in the plain mode)."""
+        return self._loop.config
+
+    @property
+    def mode(self) -> tuple[str, str, bool]:
+        """(mode, activation_input, spindle_enabled)."""
+        return self._mode, self._act_input, self._spindle
+
+    def summary(self) -> str:
+        """One line of run statistics: counts, and over the last ticks kept (since the
+        last ``publish_rate_hz`` change) tick interval, tick jitter (|interval -
+        period|) and tick work, us. Safe to call while the node ticks."""
+        def pct(data: list[int], q: float) -> str:
+            if not data:
+                return "nan"
+            s = sorted(data)
+            return f"{s[min(len(s) - 1, int(q * len(s)))] / 1e3:.1f}"
+        # copies first (one C call each): the tick thread may append meanwhile
+        iv, work = list(self._tick_intervals_ns), list(self._tick_work_ns)
+        med = f"{statistics.median(iv) / 1e3:.1f}" if iv else "nan"
+        period = self._timer.timer_period_ns
+        jitter = [abs(x - period) for x in iv]
+        sched = self._loop.scheduler
+        return (f"summary: ticks={self.ticks} steps={sched.steps_total} "
+                f"skipped_steps={sched.skipped_total} "
+                f"max_steps_per_tick={self.max_steps_per_tick} "
+                f"clock_jumps_back={sched.clock_jumps_back} "
+                f"rejected_commands={self._cmd.rejected_total} "
+                f"tick_interval_us_median={med} tick_interval_us_p99={pct(iv, 0.99)} "
+                f"tick_interval_us_max={max(iv) / 1e3 if iv else math.nan:.1f} "
+                f"tick_jitter_us_median={pct(jitter, 0.5)} "
+                f"tick_jitter_us_p99={pct(jitter, 0.99)} "
+                f"tick_work_us_median={pct(work, 0.5)} "
+                f"tick_work_us_p99={pct(work, 0.99)}")
+
+    def destroy_node(self) -> None:
+        """Stop the tick thread (it publishes), then destroy the node's entities."""
+        timer = getattr(self, "_timer", None)
+        if isinstance(timer, WallTicker):
+            timer.cancel(timeout_s=CLOSE_TIMEOUT_S)
+        super().destroy_node()
+
+    def close(self) -> None:
+        """SHUTDOWN HOOK: stop ticking, close the recorders, log the summary (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        if isinstance(self._timer, WallTicker):
+            # joined outside the lock it takes; bounded, so that a tick stuck in the
+            # middleware cannot keep the recordings from being closed
+            if not self._timer.cancel(timeout_s=CLOSE_TIMEOUT_S):
+                print(f"[muscle_node] the tick thread did not stop within "
+                      f"{CLOSE_TIMEOUT_S:g} s; closing the recordings anyway",
+                      file=sys.stderr, flush=True)
+        else:
+            self._timer.cancel()
+        locked = self._lock.acquire(timeout=CLOSE_TIMEOUT_S)
+        try:
+            for r in self._recorders:
+                try:
+                    r.close()
+                except Exception as exc:  # a failing recorder must not block shutdown
+                    print(f"[muscle_node] closing a recorder failed: {exc!r}",
+                          file=sys.stderr)
+        finally:
+            if locked:
+                self._lock.release()
+        print(f"[muscle_node] {self.get_fully_qualified_name()} {self.summary()}",
+              file=sys.stderr, flush=True)
+
+
+#: Longest time the spin loop blocks without checking its stop conditions, s (steady
+#: clock, so that a node under sim time with a stopped /clock is still woken). A stop
+#: signal wakes the loop at once (node_process); a tick error is seen within this time.
+#: Long, because every wake-up of the executor holds the interpreter lock for a while,
+#: which the tick thread then waits for (10 wake-ups/s doubled the tick jitter p99).
+STOP_POLL_S = 1.0
+#: Longest wait of :meth:`MuscleNode.close` for the tick thread and for the lock, s.
+CLOSE_TIMEOUT_S = 2.0
+#: The muscle_node process's GIL switch interval, s (Python's default is 0.005).
+SWITCH_INTERVAL_S = 0.0001
+
+
+def make_executor(kind: str = "single_threaded") -> Any:
+    """The executor of the ``muscle_node`` process (``MuscleNode.executor_kind``, from the
+    parameter ``executor``).
+
+    ``single_threaded``: a SingleThreadedExecutor (under sim time, and on request); its
+    Python wait-set handling costs about 0.15 ms per wake-up (an empty 1 kHz rclpy timer
+    alone takes about 35 % of a core here). ``events`` (the default on the wall clock):
+    rclpy's experimental EventsExecutor, which waits and takes messages in C++; wall
+    clock only.
+    """
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``muscle_node``: spin until SIGINT/SIGTERM; 0 on a clean exit.
+
+    The process's own handlers (installed before rclpy initialises, so a signal
+    during start-up is not lost) only set a flag; the signal also wakes the executor,
+    so the spin loop sees it at once, then closes the node (recorder hook), destroys it and shuts
+    rclpy down. A second signal while stopping exits at once. The shell is
+    :func:`xbridge_ros.ros.node_process.run_node`.
+    """
+    def executor_for(node: MuscleNode) -> Any:
+        # A steady-clock timer wakes the executor every STOP_POLL_S even when a sim-time
+        # node's /clock has stopped, so the stop flag is still seen.
+        node.create_timer(STOP_POLL_S, lambda: None,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        return make_executor(node.executor_kind)
+
+    def after_spin(node: MuscleNode) -> None:
+        if node.tick_error is not None:  # a bug in a tick: end the process with it
+            raise node.tick_error
+
+    # the tick thread needs the GIL within its tick while the executor thread handles a
+    # command flood: switch threads every 0.1 ms instead of Python's default 5 ms (at
+    # 20 000 commands/s: 0.83-0.94 kHz of ticks, against 0.38-0.79 kHz with 0.5 or 5 ms)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    return run_node("muscle_node", lambda: MuscleNode(destroy_on_error=False),
+                    (NodeStartupError,), args=args,
+                    keep_spinning=lambda node: node.tick_error is None,
+                    after_spin=after_spin,
+                    ros_node=lambda node: node, make_executor=executor_for,
+                    destroy=lambda node: node.destroy_node(), poll_s=STOP_POLL_S,
+                    on_exit=lambda node: node.close(),
+                    stopped_during_startup="stopped during start-up")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,211 @@
+"""muscle_node's parameters: the one table of name, type (the default's), default, range,
+description with units and read-only flag (see :class:`xbridge_ros.ros.parameters.ParameterSpec`).
+
+docs/muscle_node.md describes them; :func:`xbridge_ros.runtime.muscle_config.build_loop`
+turns their values into the muscle loop. No rclpy import.
+"""
+
+from __future__ import annotations
+
+from ..core.driver import ACTIVATIONS, MODES
+from ..core.params import preset_names
+from ..core.spindle import SpindleParams
+from ..runtime.muscle_config import SPINDLE_GAIN_FIELDS
+from .parameters import ParameterSpec, table
+
+#: Values of the ``executor`` parameter.
+EXECUTORS = ("auto", "single_threaded", "events")
+#: Values of the ``tick_source`` parameter.
+TICK_SOURCES = ("auto", "thread", "timer")
+
+#: Spindle gains exposed as parameters ``spindle_<field>``: SpindleParams field ->
+#: (description, range). Defaults are SpindleParams' (docs/spindle.md gives the sources).
+_SPINDLE_GAINS = {
+    'baseline_activation_bag': (
+        'activation of the bag fiber without gamma drive, fraction',
+        (0.0, 1.0)),
+    'baseline_activation_chain': (
+        'activation of the chain fiber without gamma drive, fraction',
+        (0.0, 1.0)),
+    'k_dynamic_bag_spikes_per_s_per_N_per_m2': (
+        'Ia dynamic gain on bag force, spikes/s per N m^-2',
+        (0.0, 1.0)),
+    'k_yank_bag_spikes_per_s_per_N_per_m2_per_s': (
+        'Ia gain on positive bag yank, spikes/s per N m^-2 s^-1',
+        (0.0, 1.0)),
+    'k_static_chain_spikes_per_s_per_N_per_m2': (
+        'Ia static gain on chain force, spikes/s per N m^-2',
+        (0.0, 1.0)),
+    'ii_k_chain_spikes_per_s_per_N_per_m2': (
+        'II gain on chain force, spikes/s per N m^-2',
+        (0.0, 1.0)),
+    'ia_threshold_spikes_per_s': (
+        'Ia recruitment threshold, spikes/s',
+        (0.0, 1000.0)),
+    'ii_threshold_spikes_per_s': (
+        'II recruitment threshold, spikes/s',
+        (0.0, 1000.0)),
+}
+assert tuple(_SPINDLE_GAINS) == SPINDLE_GAIN_FIELDS
+
+#: name -> spec of every muscle_node parameter.
+MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
+    ParameterSpec(
+        'dt_s', 0.001,
+        'model time step, s; each tick runs floor(clock elapsed / dt) - steps done so far',
+        range=(1e-06, 0.1)),
+    ParameterSpec(
+        'publish_rate_hz', 1000.0,
+        'timer (tick) rate on the node clock, Hz; every tick that ran steps publishes once; may '
+        'change at runtime',
+        range=(0.1, 50000.0),
+        read_only=False),
+    ParameterSpec(
+        'preset', 'thesis',
+        'model parameter preset, used when params_file is empty',
+        constraints="one of: " + ", ".join(preset_names())),
+    ParameterSpec(
+        'params_file', '',
+        'YAML file of model parameters (HalfSarcomereParams.from_yaml); empty = use preset',
+        constraints='path or empty'),
+    ParameterSpec(
+        'initial_length_nm', 1160.0,
+        'half-sarcomere length and length command at start and after ~/reset, nm',
+        range=(1.0, 10000.0),
+        constraints='within [length_cmd_min_nm, length_cmd_max_nm]'),
+    ParameterSpec(
+        'initial_activation', 0.0,
+        'activation held at start and after ~/reset, fraction',
+        range=(0.0, 1.0)),
+    ParameterSpec(
+        'cross_section_area_m2', 0.0,
+        '0 = publish force as stress, N m^-2; > 0 = publish stress * area, N; may change at '
+        'runtime',
+        range=(0.0, 1.0),
+        read_only=False),
+    ParameterSpec(
+        'qos_depth', 10,
+        'history depth (KEEP_LAST) of all command and output topics, messages',
+        range=(1, 10000)),
+    ParameterSpec(
+        'qos_reliability', 'reliable',
+        'reliability of all command and output topics',
+        constraints='reliable | best_effort'),
+    ParameterSpec(
+        'max_catchup_steps', 1000,
+        'the most model steps one tick may run; steps due beyond it are skipped, counted and '
+        'warned about; may change at runtime',
+        range=(1, 10000000),
+        read_only=False),
+    ParameterSpec(
+        'length_cmd_min_nm', 500.0,
+        'smallest accepted length command, nm; may change at runtime',
+        range=(1.0, 10000.0),
+        read_only=False,
+        constraints='< length_cmd_max_nm'),
+    ParameterSpec(
+        'length_cmd_max_nm', 2500.0,
+        'largest accepted length command, nm; may change at runtime',
+        range=(1.0, 10000.0),
+        read_only=False,
+        constraints='> length_cmd_min_nm'),
+    ParameterSpec(
+        'record_path', '',
+        'MCAP recording (*.mcap file, else a rosbag2 directory) made from start-up; empty = record'
+        ' only on ~/record (then to <cwd>/<node>_<UTC time>.mcap)',
+        constraints='path or empty'),
+    ParameterSpec(
+        'executor', 'auto',
+        'rclpy executor of the muscle_node process: single_threaded (SingleThreadedExecutor), '
+        "events (rclpy's experimental EventsExecutor: takes commands in C++ at a fraction of the "
+        'CPU; wall clock only, refused under use_sim_time) or auto (events on the wall clock, '
+        'single_threaded under use_sim_time)',
+        constraints=" | ".join(EXECUTORS)),
+    ParameterSpec(
+        'tick_source', 'auto',
+        "what drives the ticks: thread (a thread of the node's own sleeping to each wall-clock "
+        'deadline: the least CPU), timer (an rclpy timer on the node clock) or auto (thread on the'
+        ' wall clock, timer under use_sim_time); thread is refused under use_sim_time',
+        constraints=" | ".join(TICK_SOURCES)),
+    ParameterSpec(
+        'mode', 'length',
+        'what the length-side command is: length = half-sarcomere length (length_cmd, nm); mtu = '
+        'muscle-tendon length (mtu_length_cmd, m) through a series tendon; force = force '
+        '(force_cmd, unit of force) with the length following',
+        constraints=" | ".join(MODES)),
+    ParameterSpec(
+        'activation_input', 'direct',
+        'direct = activation topic (fraction); calcium = calcium topic (mol/L) through '
+        'thin-filament on/off kinetics',
+        constraints=" | ".join(ACTIVATIONS)),
+    ParameterSpec(
+        'initial_calcium_M', 0.0,
+        'calcium held at start and after ~/reset, mol/L (calcium input)',
+        range=(0.0, 1.0)),
+    ParameterSpec(
+        'calcium_k_on_per_M_per_s', 1000000.0,
+        'calcium on-rate of the activation kinetics, M^-1 s^-1',
+        range=(0.001, 1000000000000.0),
+        constraints='> 0'),
+    ParameterSpec(
+        'calcium_k_off_per_s', 20.0,
+        'calcium off-rate of the activation kinetics, s^-1',
+        range=(0.0, 1000000.0)),
+    ParameterSpec(
+        'n_half_sarcomeres_in_series', 1.0,
+        'half-sarcomeres in series in the fibre (fibre length = n * hs_length); mtu mode',
+        range=(1.0, 1000000000.0)),
+    ParameterSpec(
+        'tendon_model', 'degroote2016',
+        'series tendon of mtu mode: linear, degroote2016 (exponential force-strain curve) or none '
+        '(rigid: the MTU length maps onto the fibre)',
+        constraints='linear | degroote2016 | none'),
+    ParameterSpec(
+        'tendon_slack_length_m', 0.001,
+        'tendon slack length, m (mtu mode)',
+        range=(1e-09, 10.0),
+        constraints='> 0'),
+    ParameterSpec(
+        'tendon_stiffness_N_per_m', 0.0,
+        'linear tendon stiffness, N m^-1; 0 = tendon_max_isometric_force_N / (strain at it * slack'
+        ' length)',
+        range=(0.0, 1000000000000.0)),
+    ParameterSpec(
+        'tendon_max_isometric_force_N', 0.0,
+        'force at which the tendon strain is tendon_strain_at_max_isometric_force, N; 0 = the '
+        "fibre's, 1.62e5 N m^-2 * cross_section_area_m2",
+        range=(0.0, 1000000000.0)),
+    ParameterSpec(
+        'tendon_strain_at_max_isometric_force', 0.049,
+        "tendon strain at the max isometric force (0.049: OpenSim's default)",
+        range=(0.0001, 1.0),
+        constraints='> 0'),
+    ParameterSpec(
+        'mtu_length_cmd_min_m', 0.0,
+        'accepted mtu_length_cmd must be > this, m',
+        range=(0.0, 100.0),
+        constraints='< mtu_length_cmd_max_m'),
+    ParameterSpec(
+        'mtu_length_cmd_max_m', 1.0,
+        'largest accepted mtu_length_cmd, m',
+        range=(1e-09, 100.0),
+        constraints='> mtu_length_cmd_min_m'),
+    ParameterSpec(
+        'spindle_enabled', False,
+        'add a muscle spindle (gamma_dynamic, gamma_static in; spindle/ia_rate, spindle/ii_rate '
+        'out)'),
+    ParameterSpec(
+        'spindle_settle_s', 3.0,
+        'isometric settling of the spindle at start and on ~/reset, s (loads its resting '
+        'cross-bridges; costs ~0.12 s of CPU per s)',
+        range=(0.0, 60.0)),
+    ParameterSpec(
+        'spindle_params_file', '',
+        'YAML/JSON file of SpindleParams fields; empty = defaults with the spindle_* gains below '
+        '(a file overrides them)',
+        constraints='path or empty'),
+] + [
+    ParameterSpec("spindle_" + f, float(SpindleParams.__dataclass_fields__[f].default),
+                  desc + " (spindle_enabled, no spindle_params_file)", range=rng)
+    for f, (desc, rng) in _SPINDLE_GAINS.items()
+])

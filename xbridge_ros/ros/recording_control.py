@@ -1,0 +1,143 @@
+"""Recording of a muscle_node run: ``record_path`` from start-up and the ``~/record`` service.
+
+:class:`RecordingControl` owns the node's MCAP recorder
+(:class:`~xbridge_ros.recording.recorder.McapRecorder`): it opens it with the ``xbridge``
+metadata of the node's muscle loop (so a recording started mid-run replays exactly),
+attaches it to the node's recorder hooks, flushes it on a steady-clock timer (so a run
+whose clock stands still is still on disk), and closes it on ``~/record`` false or
+shutdown.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
+from std_srvs.srv import SetBool
+
+from .. import __version__
+from ..recording import RecordingError
+from ..recording.recorder import McapRecorder, free_path, run_metadata
+from ..runtime.loop import MuscleLoop
+
+
+class RecordingControl:
+    """The node's MCAP recording and its ``~/record`` service (see the module docstring).
+
+    Args:
+        node: the MuscleNode (entities, logger, clock, recorder hooks, lock).
+        loop: the node's muscle loop (configuration and state for the metadata).
+        initial_activation: the activation held at start and after reset, fraction.
+        qos: the offered QoS of the node's topics.
+        outputs: output key -> resolved topic name, in publishing order.
+        locked: wraps a callback so that it runs under the node's lock.
+    """
+
+    def __init__(self, node: Any, loop: MuscleLoop, *, initial_activation: float, qos: Any,
+                 outputs: dict[str, str], locked: Callable[[Any], Any]) -> None:
+        self._node = node
+        self._loop = loop
+        self._initial_activation = initial_activation
+        self._qos = qos
+        self._outputs = outputs
+        self._locked = locked
+        self.recorder: McapRecorder | None = None
+        self._flush_timer = None
+        node.create_service(SetBool, "~/record", locked(self._on_record))
+
+    def start(self, path: str) -> McapRecorder:
+        """Start recording to ``path`` (see :meth:`target`); returns the recorder.
+
+        Raises RecordingError if the file cannot be created.
+        """
+        node, loop = self._node, self._loop
+        target = self.target(path)
+        sub_names = {s.topic_name for s in node.subscriptions}
+        commands = {}
+        for short in loop.commands.topics:
+            name = node.resolve_topic_name(short)
+            if name not in sub_names:  # pragma: no cover - the subscriptions exist
+                raise RecordingError(f"no subscription {name!r} to record")
+            commands[short] = name
+        applied = node.resolve_topic_name("~/applied")
+        cfg = loop.config
+        meta = run_metadata(
+            package_version=__version__, params_json=cfg.params().to_json(),
+            dt_s=loop.dt_s, backend=loop.backend,
+            initial_length_nm=cfg.initial_hs_length_nm,
+            initial_activation=self._initial_activation,
+            cross_section_area_m2=loop.area_m2, node_name=node.get_fully_qualified_name(),
+            use_sim_time=node.use_sim_time, applied_topic=applied,
+            command_topics=commands, output_topics=self._outputs,
+            model_state=loop.get_state(), steps_since_reset=loop.steps_since_reset,
+            started_clock_ns=node.get_clock().now().nanoseconds,
+            driver_config=cfg.to_dict(), state_kind=loop.state_kind)
+        log = node.get_logger()
+        rec = McapRecorder(target, meta, command_topics=commands, output_topics=self._outputs,
+                           applied_topic=applied, area_m2=lambda: loop.area_m2,
+                           qos=self._qos, resolve=node.resolve_topic_name,
+                           on_error=log.error)
+        self.recorder = rec
+        node.add_recorder(rec)
+        # writes only happen on ticks and commands; flush also while the clock stands still
+        self._flush_timer = node.create_timer(
+            0.25, self._locked(rec.maybe_flush), clock=Clock(clock_type=ClockType.STEADY_TIME))
+        log.info(f"recording to {rec.path}")
+        return rec
+
+    def target(self, path: str) -> Path:
+        """The file to record to: ``path`` (or a free numbered variant of it), else
+        ``<cwd>/<node>_<UTC time>.mcap``."""
+        if not path:
+            stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+            return free_path(Path.cwd() / f"{self._node.get_name()}_{stamp}.mcap")
+        target = Path(path).expanduser().absolute()
+        free = free_path(target)
+        if free != target:
+            self._node.get_logger().warning(f"record_path {target} exists; recording to {free}")
+        return free
+
+    def stop(self) -> McapRecorder | None:
+        """Stop and close the current recording (None if there was none)."""
+        rec = self.recorder
+        if rec is None:
+            return None
+        self.recorder = None
+        if self._flush_timer is not None:
+            self._node.destroy_timer(self._flush_timer)
+            self._flush_timer = None
+        self._node.remove_recorder(rec)
+        rec.close()
+        return rec
+
+    def _on_record(self, request: SetBool.Request, response: SetBool.Response
+                   ) -> SetBool.Response:
+        """``~/record``: true starts recording (to ``record_path``, or a timestamped file in
+        the working directory), false stops; the message says where."""
+        rec = self.recorder
+        if rec is not None and (rec.closed or rec.failed):  # stopped by a write error
+            self.stop()
+            rec = None
+        if request.data:
+            if rec is not None:
+                response.success, response.message = True, f"already recording to {rec.path}"
+                return response
+            try:
+                rec = self.start(self._node.get_parameter("record_path").value)
+            except RecordingError as exc:
+                response.success, response.message = False, f"cannot record: {exc}"
+                self._node.get_logger().error(response.message)
+                return response
+            response.success, response.message = True, f"recording to {rec.path}"
+        else:
+            if rec is None:
+                response.success, response.message = True, "not recording"
+                return response
+            self.stop()
+            response.success = True
+            response.message = f"stopped; wrote {rec.message_count} messages to {rec.path}"
+            self._node.get_logger().info(response.message)
+        return response

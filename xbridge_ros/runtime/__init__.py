@@ -1,0 +1,1 @@
+"""The muscle loop and its timing (no rclpy): loop, scheduler, commands, ticker."""
