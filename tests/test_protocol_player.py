@@ -203,7 +203,8 @@ def test_docs_list_every_parameter() -> None:
     from xbridge_ros.ros.protocol_player import PARAMETERS
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "protocol_player.md").read_text()
-    for name, (default, *_rest) in PARAMETERS.items():
+    for name, spec in PARAMETERS.items():
+        default = spec.default
         assert f"| `{name}` |" in text, name
         shown = f"`{default}`" if isinstance(default, str) and default else str(default)
         row = text.split(f"| `{name}` |")[1].split("\n")[0]

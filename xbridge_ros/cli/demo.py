@@ -23,7 +23,7 @@ import threading
 import time
 from pathlib import Path
 
-from .main import UserError
+from .errors import UserError
 
 NAMESPACE = "/xbridge_demo"
 #: Seconds to wait for a process to start (the ROS wheels re-exec the interpreter once).

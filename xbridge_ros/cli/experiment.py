@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     if args.name in EXTENSION_EXPERIMENTS:
         return _run_extension(args)
     if args.name in PLAYER_ONLY_PROTOCOLS:
-        from .main import UserError
+        from .errors import UserError
 
         raise UserError(f"{args.name!r} {PLAYER_ONLY_PROTOCOLS[args.name]}")
     from ..experiments.thesis import EXPERIMENTS, run_all

@@ -1,28 +1,22 @@
 """The ``xbridge`` command: offline simulation, experiments, replay and the demo.
 
-Each subcommand lives in a module exposing ``add_parser(subparsers)`` (which
-registers the subcommand and sets ``func``) so this file only lists them.
-Errors the user can fix print one line to stderr and exit with status 2.
+Each subcommand lives in a module of this package exposing ``add_parser(subparsers)``
+(which registers the subcommand and sets ``func``; heavy imports wait for ``func``), so
+this file only lists them. Errors the user can fix (:class:`~.errors.UserError` and the
+model's, protocols' and recordings' own) print one line to stderr and exit with status 2.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
 from .. import __version__
+from . import demo, experiment, replay, simulate
+from .errors import UserError
 
-SUBCOMMAND_MODULES = (
-    "xbridge_ros.cli.simulate",
-    "xbridge_ros.cli.experiment",
-    "xbridge_ros.cli.replay",
-    "xbridge_ros.cli.demo",
-)
-
-
-class UserError(Exception):
-    """An error to report as one line, without a traceback."""
+#: The subcommand modules, in help order.
+SUBCOMMANDS = (simulate, experiment, replay, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,8 +25,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="xbridge", description="Cross-bridge half-sarcomere model tools.")
     parser.add_argument("--version", action="version", version=f"xbridge {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in SUBCOMMAND_MODULES:
-        importlib.import_module(name).add_parser(sub)
+    for module in SUBCOMMANDS:
+        module.add_parser(sub)
     return parser
 
 

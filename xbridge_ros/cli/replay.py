@@ -6,7 +6,7 @@ import argparse
 import time
 
 from ..recording import RecordingError
-from .main import UserError
+from .errors import UserError
 
 
 def add_parser(sub) -> None:

@@ -84,7 +84,7 @@ def declare_parameters(node: Any, specs: Iterable[ParameterSpec],
             values[spec.name] = node.declare_parameter(spec.name, spec.default,
                                                        descriptor(spec)).value
         except InvalidParameterTypeException as exc:
-            hint = " (write floats with a decimal point, e.g. 1160.0)" \
+            hint = f" (write floats with a decimal point, e.g. {spec.default!r})" \
                 if isinstance(spec.default, float) else ""
             raise error(f"parameter {spec.name}: {exc}{hint}") from None
         except (InvalidParameterValueException, ParameterException) as exc:

@@ -52,6 +52,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from .parameters import ParameterSpec, declare_parameters, table, undeclared_overrides
+
 __all__ = [
     "PUBLISH_MODES", "TOPICS", "PlayerError", "ProtocolPlayer", "Schedule",
     "ScheduledMessage", "held_values", "main", "scaled_value", "schedule_from_mcap",
@@ -312,65 +314,99 @@ def schedule_from_mcap(path: str | Path, *, activation_channel: str = "",
 
 
 # ----------------------------------------------------------------------- node
-def _float_range(lo: float, hi: float) -> list:
-    from rcl_interfaces.msg import FloatingPointRange
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-
-
-def _int_range(lo: int, hi: int) -> list:
-    from rcl_interfaces.msg import IntegerRange
-    return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-
-
-#: name -> (default, description with units, (kind, lo, hi) range or None, constraints).
-#: The single source for the declarations and the docs. All are read-only.
-PARAMETERS: dict[str, tuple[Any, str, tuple | None, str]] = {
-    "protocol": ("", "protocol to play: a name in config/protocols or a YAML path; "
-                 "empty = use mcap_path", None, "exactly one of protocol, mcap_path"),
-    "variant": (0, "variant (sweep cell) of the protocol, index", ("int", 0, 100000),
-                "< the protocol's number of variants"),
-    "quick": (False, "play the protocol's reduced 'quick' form", None, ""),
-    "settle_scale": (1.0, "factor on the protocol's settling holds", ("float", 1e-3, 100.0),
-                     ""),
-    "publish_mode": ("on_change", "protocols: on_change (a topic when its value changes, "
-                     "plus refreshes) or every_step (both topics every step)", None,
-                     " | ".join(PUBLISH_MODES)),
-    "refresh_period_s": (0.5, "on_change: longest time without a message on a topic, s "
-                         "(source time; 0 = never refresh)", ("float", 0.0, 3600.0), ""),
-    "mcap_path": ("", "recording (.mcap file or rosbag2 directory) whose command channels "
-                  "to replay; empty = use protocol", None, "exactly one of protocol, mcap_path"),
-    "activation_channel": ("", "recording channel played as activation; empty = the one "
-                           "ending in /activation", None, ""),
-    "length_cmd_channel": ("", "recording channel played as the length command; empty = "
-                           "the one ending in /<length_topic's last name>", None, ""),
-    "length_topic": ("length_cmd", "topic the length channel is published on (relative "
-                     "name; mtu_length_cmd for muscle_node's mode mtu)", None, "a topic name"),
-    "length_scale": (1.0, "published length = length_scale * source length + "
-                     "length_offset; (output unit) per source unit, i.e. per nm for "
-                     "protocols (1e-9: nm -> m)", ("float", -1e12, 1e12), "!= 0"),
-    "length_offset": (0.0, "added to the scaled length, output unit", ("float", -1e12, 1e12),
-                      ""),
-    "rate_factor": (1.0, "playback speed: 2.0 plays twice as fast (source time / node "
-                    "clock time)", ("float", 1e-3, 1e4), ""),
-    "loop": (False, "repeat the schedule until stopped (SIGINT/SIGTERM)", None, ""),
-    "start_delay_s": (0.2, "node-clock time between the subscribers being there (or the "
-                      "wait timing out) and the first message, s", ("float", 0.0, 3600.0),
-                      ""),
-    "wait_for_subscribers": (1, "start only once each topic has this many matched "
-                             "subscriptions (0 = do not wait)", ("int", 0, 1000), ""),
-    "subscriber_timeout_s": (10.0, "longest wait for subscribers (steady clock), s; then "
-                             "play anyway with a warning", ("float", 0.0, 3600.0), ""),
-    "check_rate_hz": (1000.0, "rate of the steady-clock timer that publishes due messages, "
-                      "Hz (a message is sent within one period of its time)",
-                      ("float", 1.0, 20000.0), ""),
-    "ack_timeout_s": (1.0, "when done, longest wait for reliable subscribers to acknowledge "
-                      "the last messages before exiting (steady clock), s",
-                      ("float", 0.0, 60.0), ""),
-    "qos_depth": (100, "history depth (KEEP_LAST) of both topics, messages",
-                  ("int", 1, 100000), ""),
-    "qos_reliability": ("reliable", "reliability of both topics", None,
-                        "reliable | best_effort"),
-}
+#: The player's parameters (all read-only): the one table for the declarations and the docs.
+PARAMETERS: dict[str, ParameterSpec] = table([
+    ParameterSpec(
+        'protocol', '',
+        'protocol to play: a name in config/protocols or a YAML path; empty = use mcap_path',
+        constraints='exactly one of protocol, mcap_path'),
+    ParameterSpec(
+        'variant', 0,
+        'variant (sweep cell) of the protocol, index',
+        range=(0, 100000),
+        constraints="< the protocol's number of variants"),
+    ParameterSpec(
+        'quick', False,
+        "play the protocol's reduced 'quick' form"),
+    ParameterSpec(
+        'settle_scale', 1.0,
+        "factor on the protocol's settling holds",
+        range=(0.001, 100.0)),
+    ParameterSpec(
+        'publish_mode', 'on_change',
+        'protocols: on_change (a topic when its value changes, plus refreshes) or every_step (both'
+        ' topics every step)',
+        constraints=" | ".join(PUBLISH_MODES)),
+    ParameterSpec(
+        'refresh_period_s', 0.5,
+        'on_change: longest time without a message on a topic, s (source time; 0 = never refresh)',
+        range=(0.0, 3600.0)),
+    ParameterSpec(
+        'mcap_path', '',
+        'recording (.mcap file or rosbag2 directory) whose command channels to replay; empty = use'
+        ' protocol',
+        constraints='exactly one of protocol, mcap_path'),
+    ParameterSpec(
+        'activation_channel', '',
+        'recording channel played as activation; empty = the one ending in /activation'),
+    ParameterSpec(
+        'length_cmd_channel', '',
+        'recording channel played as the length command; empty = the one ending in '
+        "/<length_topic's last name>"),
+    ParameterSpec(
+        'length_topic', 'length_cmd',
+        "topic the length channel is published on (relative name; mtu_length_cmd for muscle_node's"
+        ' mode mtu)',
+        constraints='a topic name'),
+    ParameterSpec(
+        'length_scale', 1.0,
+        'published length = length_scale * source length + length_offset; (output unit) per source'
+        ' unit, i.e. per nm for protocols (1e-9: nm -> m)',
+        range=(-1000000000000.0, 1000000000000.0),
+        constraints='!= 0'),
+    ParameterSpec(
+        'length_offset', 0.0,
+        'added to the scaled length, output unit',
+        range=(-1000000000000.0, 1000000000000.0)),
+    ParameterSpec(
+        'rate_factor', 1.0,
+        'playback speed: 2.0 plays twice as fast (source time / node clock time)',
+        range=(0.001, 10000.0)),
+    ParameterSpec(
+        'loop', False,
+        'repeat the schedule until stopped (SIGINT/SIGTERM)'),
+    ParameterSpec(
+        'start_delay_s', 0.2,
+        'node-clock time between the subscribers being there (or the wait timing out) and the '
+        'first message, s',
+        range=(0.0, 3600.0)),
+    ParameterSpec(
+        'wait_for_subscribers', 1,
+        'start only once each topic has this many matched subscriptions (0 = do not wait)',
+        range=(0, 1000)),
+    ParameterSpec(
+        'subscriber_timeout_s', 10.0,
+        'longest wait for subscribers (steady clock), s; then play anyway with a warning',
+        range=(0.0, 3600.0)),
+    ParameterSpec(
+        'check_rate_hz', 1000.0,
+        'rate of the steady-clock timer that publishes due messages, Hz (a message is sent within '
+        'one period of its time)',
+        range=(1.0, 20000.0)),
+    ParameterSpec(
+        'ack_timeout_s', 1.0,
+        'when done, longest wait for reliable subscribers to acknowledge the last messages before '
+        'exiting (steady clock), s',
+        range=(0.0, 60.0)),
+    ParameterSpec(
+        'qos_depth', 100,
+        'history depth (KEEP_LAST) of both topics, messages',
+        range=(1, 100000)),
+    ParameterSpec(
+        'qos_reliability', 'reliable',
+        'reliability of both topics',
+        constraints='reliable | best_effort'),
+])
 
 
 class ProtocolPlayer:
@@ -402,38 +438,17 @@ class ProtocolPlayer:
                 self.node.destroy_node()
             raise
 
-    def _declare(self) -> dict[str, Any]:
-        from rcl_interfaces.msg import ParameterDescriptor
-        from rclpy.exceptions import (
-            InvalidParameterTypeException,
-            InvalidParameterValueException,
-            ParameterException,
-        )
-
-        values = {}
-        for name, (default, desc, rng, constraints) in PARAMETERS.items():
-            d = ParameterDescriptor(name=name, description=desc, read_only=True,
-                                    additional_constraints=constraints)
-            if rng and rng[0] == "float":
-                d.floating_point_range = _float_range(rng[1], rng[2])
-            elif rng:
-                d.integer_range = _int_range(rng[1], rng[2])
-            try:
-                values[name] = self.node.declare_parameter(name, default, d).value
-            except InvalidParameterTypeException as exc:
-                hint = " (write floats with a decimal point, e.g. 2.0)" \
-                    if isinstance(default, float) else ""
-                raise PlayerError(f"parameter {name}: {exc}{hint}") from None
-            except (InvalidParameterValueException, ParameterException) as exc:
-                raise PlayerError(f"parameter {name}: {exc}") from None
-        return values
-
     def _setup(self, schedule: Schedule | None) -> None:
         from rclpy.clock import Clock, ClockType
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Float64
 
-        v = self._declare()
+        v = declare_parameters(self.node, PARAMETERS.values(), PlayerError)
+        unknown = undeclared_overrides(self.node, ("use_sim_time",))
+        if unknown:
+            self.node.get_logger().warning(
+                f"ignoring unknown parameter(s) {', '.join(unknown)} (not parameters of "
+                f"protocol_player; a typo? see docs/protocol_player.md)")
         if schedule is None:
             schedule = self._load(v)
         if not schedule.messages:
