@@ -10,7 +10,7 @@ import pytest
 from xbridge_ros.core.driver import DriverConfig, MuscleDriver
 from xbridge_ros.core.model import HalfSarcomere
 from xbridge_ros.runtime.commands import CommandRejected, CommandSet, CommandSpec
-from xbridge_ros.runtime.loop import MuscleLoop
+from xbridge_ros.runtime.loop import Muscle, MuscleLoop
 from xbridge_ros.runtime.scheduler import StepScheduler
 from xbridge_ros.runtime.throttle import ThrottledReporter
 
@@ -115,7 +115,7 @@ def _length_loop(**kw) -> MuscleLoop:
     cmds = CommandSet([CommandSpec("activation", "activation", "", 0.0, 1.0),
                        CommandSpec("length_cmd", "length_cmd_nm", "nm", 500.0, 2500.0,
                                    initial=1160.0)])
-    return MuscleLoop(drv, cmds, 0.001, **kw)
+    return MuscleLoop.single(drv, cmds, 0.001, **kw)
 
 
 def test_loop_tick_runs_the_due_steps_with_the_commands_taken_before_the_clock() -> None:
@@ -134,13 +134,13 @@ def test_loop_tick_runs_the_due_steps_with_the_commands_taken_before_the_clock()
     res = loop.tick(clock, record=True)
     for _ in range(3):
         r = hs.step(0.001, 1.0, 1160.0)
-    assert res.steps == 3 and res.values == (r.force * 2e-4, r.f_bound, r.slack, r.hs_length)
+    assert res.steps == 3 and res.values[0] == (r.force * 2e-4, r.f_bound, r.slack, r.hs_length)
     rec = res.record
     assert (rec.first_step_index, rec.n_steps, rec.f_act, rec.cmd_length_nm,
             rec.reset_flag) == (0, 3, 1.0, 1160.0, 1)
     res = loop.tick(lambda: 10**9 + 4 * MS, record=True)
     r = hs.step(0.001, 1.0, 1170.0)
-    assert res.values[3] == r.hs_length == 1170.0 and res.record.reset_flag == 0
+    assert res.values[0][3] == r.hs_length == 1170.0 and res.record.reset_flag == 0
     assert res.record.first_step_index == 3 and loop.ticks == 2
     assert loop.tick(lambda: 10**9 + 4 * MS).steps == 0  # nothing due
     loop.reset(10**9 + 5 * MS)
@@ -158,7 +158,7 @@ def _ticks(loop: MuscleLoop, plan: list[tuple[int, dict[str, float]]]):
             loop.commands.set(topic, value)
         t += n * MS
         res = loop.tick(lambda t=t: t, record=True)
-        out.append(res.values)
+        out.append(res.values[0])
         recs.append(res.record)
     return out, recs
 
@@ -176,7 +176,7 @@ def test_loop_replay_of_its_own_ticks_is_bit_identical(kind) -> None:
                                         backend="numpy"))
         cmds = CommandSet([CommandSpec("activation", "activation", "", 0.0, 1.0),
                            CommandSpec("force_cmd", "force_cmd", "N m^-2", 0.0, math.inf)])
-        return MuscleLoop(drv, cmds, 0.001)
+        return MuscleLoop.single(drv, cmds, 0.001)
 
     side = "length_cmd" if kind == "length" else "force_cmd"
     plan = []
@@ -188,8 +188,69 @@ def test_loop_replay_of_its_own_ticks_is_bit_identical(kind) -> None:
     n = np.array([r.n_steps for r in recs])
     cmd_cols = {name: np.array([r.commands[name] for r in recs])
                 for name in recs[0].commands}
-    out = fresh.replay(n, cmd_cols, np.array([r.reset_flag == 1 for r in recs]),
-                       np.zeros(len(recs)))
+    out = fresh.replay(n, [cmd_cols], np.array([r.reset_flag == 1 for r in recs]),
+                       [np.zeros(len(recs))])[0]
     for i, key in enumerate(fresh.output_keys):
         got = np.array([v[i] for v in values])
         assert np.array_equal(out[key], got), key
+
+
+def _muscle(name: str, mode: str = "length", L: float = 1160.0) -> Muscle:
+    drv = MuscleDriver(DriverConfig(mode=mode, initial_hs_length_nm=L, backend="numpy"))
+    side = ({"length": CommandSpec("length_cmd", "length_cmd_nm", "nm", 500.0, 2500.0,
+                                   initial=L)}
+            .get(mode, CommandSpec("force_cmd", "force_cmd", "N m^-2", 0.0, math.inf)))
+    return Muscle(name, drv, CommandSet([CommandSpec("activation", "activation", "", 0.0,
+                                                     1.0), side]))
+
+
+def test_a_set_of_muscles_steps_each_like_its_own_loop_and_replays_exactly() -> None:
+    """Three muscles in one loop (two plain ones batched, one in force mode): each
+    muscle's outputs match a loop of that muscle alone; a reset of one muscle leaves the
+    others; the set's replay of its own ticks is bit-identical."""
+    specs = [("a", "length", 1160.0), ("b", "length", 1200.0), ("c", "force", 1160.0)]
+    loop = MuscleLoop([_muscle(*s) for s in specs], 0.001)
+    alone = [MuscleLoop([_muscle(*s)], 0.001) for s in specs]
+    assert loop.state_kind == "muscle_set" and loop._steps.plain == (0, 1)
+    t = 10**9
+    for lp in (loop, *alone):
+        lp.tick(lambda t=t: t)
+    records, values = [], []
+    for k in range(200):
+        t += (1 + k % 3) * MS
+        cmds = [{"activation": 1.0, "length_cmd": 1160.0 + 20 * math.sin(k / 9)},
+                {"activation": 0.5, "length_cmd": 1200.0 - 10 * math.cos(k / 7)},
+                {"activation": 1.0, "force_cmd": 5e4}]
+        for lp_list in ((loop,), alone):
+            for i, c in enumerate(cmds):
+                m = lp_list[0].muscles[i] if len(lp_list) == 1 else lp_list[i].muscles[0]
+                for topic, v in c.items():
+                    m.commands.set(topic, v)
+        if k == 120:
+            loop.reset_muscle("b")
+            alone[1].reset_muscle("b")
+            for topic, v in cmds[1].items():
+                loop.muscles[1].commands.set(topic, v)
+                alone[1].muscles[0].commands.set(topic, v)
+        res = loop.tick(lambda t=t: t, record=True)
+        records.append(res.record)
+        values.append(res.values)
+        for i, lp in enumerate(alone):
+            single = lp.tick(lambda t=t: t).values[0]
+            np.testing.assert_allclose(res.values[i], single, rtol=1e-12, atol=1e-9)
+    assert records[120].muscle_resets == (0, 1, 0)
+    with pytest.raises(KeyError, match="no muscle 'x'"):
+        loop.reset_muscle("x")
+    fresh = MuscleLoop([_muscle(*s) for s in specs], 0.001)
+    n = np.array([r.n_steps for r in records])
+    cmds = [{name: np.array([r.muscle_commands[i][name] for r in records])
+             for name in records[0].muscle_commands[i]} for i in range(3)]
+    resets = [np.array([r.muscle_resets[i] for r in records]) for i in range(3)]
+    out = fresh.replay(n, cmds, np.array([r.reset_flag == 1 for r in records]),
+                       [np.zeros(len(records))] * 3, resets)
+    for i, m in enumerate(fresh.muscles):
+        for j, key in enumerate(m.output_keys):
+            got = np.array([v[i][j] for v in values])
+            assert np.array_equal(out[i][key], got), (m.name, key)
+    with pytest.raises(ValueError, match="given twice"):
+        MuscleLoop([_muscle("a"), _muscle("a")], 0.001)

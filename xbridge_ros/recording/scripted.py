@@ -53,7 +53,7 @@ def record_scripted_run(path: str | Path, commands: Iterable[tuple[float, float]
     held = CommandSet([CommandSpec("activation", "activation", "", 0.0, 1.0),
                        CommandSpec("length_cmd", "length_cmd_nm", "nm", -inf, inf,
                                    initial=initial_length_nm)])
-    loop = MuscleLoop(drv, held, dt_s, area_m2=area_m2, max_catchup_steps=10_000_000)
+    loop = MuscleLoop.single(drv, held, dt_s, area_m2=area_m2, max_catchup_steps=10_000_000)
     cmd_t = {k: f"{prefix}/{k}" for k in loop.command_keys}
     out_t = {k: f"{prefix}/{k}" for k in loop.output_keys}
     applied = f"{prefix}/muscle/applied"
@@ -85,5 +85,5 @@ def record_scripted_run(path: str | Path, commands: Iterable[tuple[float, float]
             if res.record is None:
                 continue
             rec.on_tick_applied(res.record)
-            rec.on_outputs(t, dict(zip(loop.output_keys, res.values)))
+            rec.on_outputs(t, dict(zip(loop.output_keys, res.values[0])))
     return Path(path)

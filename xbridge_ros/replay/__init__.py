@@ -320,7 +320,7 @@ def make_loop(info: RunInfo, backend: str | None = None) -> MuscleLoop:
     if want != cfg.backend:
         cfg = cfg.replace(backend=want)
     try:
-        loop = MuscleLoop(MuscleDriver(cfg), None, info.dt_s)
+        loop = MuscleLoop.single(MuscleDriver(cfg), None, info.dt_s)
     except (ParameterError, ModelInputError) as exc:
         raise ReplayError(f"metadata driver_config_json: {exc}") from None
     if info.start_state is not None:
@@ -354,8 +354,8 @@ def resimulate(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
     commands = {name: applied[:, idx[COMMAND_FIELDS[name]]]
                 for name in driver_command_names(info.driver_config)}
     try:
-        out = loop.replay(n_steps, commands, applied[:, idx["reset_flag"]] != 0,
-                          _areas(info, applied, idx))
+        out = loop.replay(n_steps, [commands], applied[:, idx["reset_flag"]] != 0,
+                          [_areas(info, applied, idx)])[0]
     except ModelInputError as exc:
         k = exc.args[1]
         where = ("applied records from" if loop.state_kind == "half_sarcomere"

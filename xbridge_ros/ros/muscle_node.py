@@ -342,7 +342,7 @@ class MuscleNode(Node):
         if recorders:
             for r in recorders:
                 r.on_tick_applied(res.record)
-        self._publish(res.now_ns, res.values)
+        self._publish(res.now_ns, res.values[0])
         self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
 
     def _report(self, res: Any) -> None:

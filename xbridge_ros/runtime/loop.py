@@ -11,7 +11,13 @@ order of :attr:`MuscleLoop.output_keys` (:mod:`xbridge_ros.runtime.modes`). Call
 validate and store commands at any time (``loop.commands.set``); the loop picks them up
 at the next tick, as ros2_controllers' command controllers do in ``update()``.
 
-The muscle is a :class:`~xbridge_ros.core.driver.MuscleDriver`. In the plain length mode
+A loop holds one or more :class:`Muscle` s on one clock and one time step (muscle_node's
+``muscles`` parameter); every tick steps them all. Each muscle is a
+:class:`~xbridge_ros.core.driver.MuscleDriver`; with several muscles, those in the plain
+length mode are stepped together as one :class:`~xbridge_ros.core.model.HalfSarcomereBatch`
+(one compiled call per step for all of them), the others one driver step each.
+
+With one muscle: in the plain length mode
 (length, direct activation, no spindle) the loop steps the driver's bare
 :class:`~xbridge_ros.core.model.HalfSarcomere` instead (bit-identical, and cheaper), and
 the replay runs consecutive ticks as one :meth:`HalfSarcomere.run` call, which the model
@@ -22,12 +28,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..core.driver import MuscleDriver
-from ..core.model import ModelInputError
+from ..core.model import HalfSarcomereBatch, ModelInputError
 from .commands import CommandSet
 from .modes import is_plain_length_mode, mode_topics, published_outputs
 from .scheduler import StepScheduler, TickPlan, TickRecord
@@ -46,10 +53,10 @@ class TickResult(NamedTuple):
         now_ns: the clock reading of the tick, ns.
         plan: the scheduler's plan (steps due, skipped, re-anchoring).
         steps: model steps run (0: nothing to publish).
-        values: the outputs of the last step in :attr:`MuscleLoop.output_keys` order
-            (empty when no step ran).
+        values: per muscle (loop order), the outputs of the last step in that muscle's
+            :attr:`Muscle.output_keys` order (empty when no step ran).
         unconverged: steps whose force balance (mtu) or force match (force mode) did not
-            reach the solver tolerance.
+            reach the solver tolerance (all muscles).
         residual_N: the solver residual of the last step, N (NaN where there is none).
         error: why the model refused a step ("" if it did not; commands are validated
             on arrival, so this is defensive).
@@ -66,16 +73,57 @@ class TickResult(NamedTuple):
     record: TickRecord | None = None
 
 
+@dataclass(eq=False)
+class Muscle:
+    """One muscle of a loop: its name, model, commands and the area that scales its force.
+
+    Attributes:
+        name: the muscle's name ("" for the single muscle of a node without ``muscles``).
+        driver: the muscle's model (its config gives the mode and thus the outputs).
+        commands: the commands of its mode, validated on arrival and held.
+        area_m2: cross-section area that scales published force to N (0: stress,
+            N m^-2); mtu mode publishes the tendon force in N whatever the area. May
+            change between ticks in length mode.
+        command_keys / output_keys: the mode's command and output keys
+            (:func:`~xbridge_ros.runtime.modes.mode_topics`).
+    """
+
+    name: str
+    driver: MuscleDriver
+    commands: CommandSet | None = None
+    area_m2: float = 0.0
+    command_keys: tuple[str, ...] = field(init=False)
+    output_keys: tuple[str, ...] = field(init=False)
+
+    def __post_init__(self) -> None:
+        cfg = self.driver.config
+        self.area_m2 = float(self.area_m2)
+        self.command_keys, self.output_keys = mode_topics(cfg.mode, cfg.activation,
+                                                          cfg.spindle)
+
+    @property
+    def config(self) -> Any:
+        """The driver's :class:`~xbridge_ros.core.driver.DriverConfig`."""
+        return self.driver.config
+
+    @property
+    def plain(self) -> bool:
+        """Length mode, direct activation, no spindle (a bare half-sarcomere will do)."""
+        return is_plain_length_mode(self.driver.config)
+
+
 class _HalfSarcomereSteps:
-    """The plain length mode: a bare HalfSarcomere (outputs :data:`BASE_OUTPUTS`)."""
+    """One muscle in the plain length mode: a bare HalfSarcomere (:data:`BASE_OUTPUTS`)."""
 
     state_kind = "half_sarcomere"
 
-    def __init__(self, driver: MuscleDriver) -> None:
-        self.hs = driver.model
+    def __init__(self, muscles: Sequence[Muscle]) -> None:
+        self.muscle = muscles[0]
+        self.hs = self.muscle.driver.model
 
-    def run(self, dt: float, n: int, cmds: Mapping[str, float]) -> tuple[Any, int, int, float]:
-        step, f_act, length = self.hs.step, cmds["activation"], cmds["length_cmd_nm"]
+    def run(self, dt: float, n: int, cmds: Sequence[Mapping[str, float]]
+            ) -> tuple[Any, int, int, float]:
+        step, f_act, length = self.hs.step, cmds[0]["activation"], cmds[0]["length_cmd_nm"]
         r, done = None, 0
         for _ in range(n):
             r = step(dt, f_act, length)
@@ -85,16 +133,15 @@ class _HalfSarcomereSteps:
     def last(self) -> Any:
         return self.hs.last
 
-    @staticmethod
-    def published(r: Any, area_m2: float) -> tuple:
-        return (r.force * area_m2 if area_m2 > 0 else r.force, r.f_bound, r.slack,
-                r.hs_length)
+    def published(self, r: Any) -> tuple[tuple, ...]:
+        area = self.muscle.area_m2
+        return ((r.force * area if area > 0 else r.force, r.f_bound, r.slack, r.hs_length),)
 
     @staticmethod
     def raw(r: Any) -> tuple[float, float, float, float]:
         return r.force, r.force_active, r.force_passive, r.f_overlap
 
-    def reset(self) -> None:
+    def reset(self, index: int | None = None) -> None:
         self.hs.reset()
 
     def get_state(self) -> dict[str, Any]:
@@ -110,19 +157,21 @@ class _HalfSarcomereSteps:
 
 
 class _DriverSteps:
-    """Any mode: the MuscleDriver itself."""
+    """One muscle in any mode: the MuscleDriver itself."""
 
     state_kind = "driver"
 
-    def __init__(self, driver: MuscleDriver, output_keys: tuple[str, ...]) -> None:
-        self.driver = driver
-        self._keys = output_keys
-        cfg = driver.config
+    def __init__(self, muscles: Sequence[Muscle]) -> None:
+        self.muscle = muscles[0]
+        self.driver = self.muscle.driver
+        cfg = self.driver.config
+        self._keys = self.muscle.output_keys
         self._mode, self._spindle = cfg.mode, cfg.spindle
 
-    def run(self, dt: float, n: int, cmds: Mapping[str, float]) -> tuple[Any, int, int, float]:
+    def run(self, dt: float, n: int, cmds: Sequence[Mapping[str, float]]
+            ) -> tuple[Any, int, int, float]:
         step = self.driver.step
-        result = step(dt, cmds)  # the tick's commands; the driver holds them after
+        result = step(dt, cmds[0])  # the tick's commands; the driver holds them after
         done, bad = 1, 0 if result.get("converged", True) else 1
         for _ in range(n - 1):
             result = step(dt)
@@ -134,16 +183,16 @@ class _DriverSteps:
     def last(self) -> Any:
         return self.driver.last
 
-    def published(self, r: Any, area_m2: float) -> tuple:
-        out = published_outputs(r, self._mode, area_m2, self._spindle)
-        return tuple(out[k] for k in self._keys)
+    def published(self, r: Any) -> tuple[tuple, ...]:
+        out = published_outputs(r, self._mode, self.muscle.area_m2, self._spindle)
+        return (tuple(out[k] for k in self._keys),)
 
     @staticmethod
     def raw(r: Any) -> tuple[float, float, float, float]:
         return (r["stress_N_per_m2"], r["force_active_N_per_m2"], r["force_passive_N_per_m2"],
                 r["f_overlap"])
 
-    def reset(self) -> None:
+    def reset(self, index: int | None = None) -> None:
         self.driver.reset()
 
     def get_state(self) -> dict[str, Any]:
@@ -161,44 +210,199 @@ class _DriverSteps:
         return self.driver.model.backend
 
 
+class _SetSteps:
+    """Several muscles: the plain ones as one HalfSarcomereBatch, the others one driver
+    each (all with the same dt, in the same tick)."""
+
+    state_kind = "muscle_set"
+
+    def __init__(self, muscles: Sequence[Muscle]) -> None:
+        self.muscles = tuple(muscles)
+        plain = [i for i, m in enumerate(muscles) if m.plain]
+        grids = {(m.config.params().x_min_nm, m.config.params().dx_nm,
+                  m.config.params().n_bins, m.config.backend) for m in muscles if m.plain}
+        if len(plain) < 2 or len(grids) != 1:  # nothing to batch: every muscle on its own
+            plain = []
+        self.plain = tuple(plain)
+        self.others = tuple(i for i in range(len(muscles)) if i not in self.plain)
+        self.batch: HalfSarcomereBatch | None = None
+        if plain:
+            ms = [muscles[i] for i in plain]
+            self.batch = HalfSarcomereBatch(
+                [m.config.params() for m in ms],
+                initial_length_nm=[m.config.initial_hs_length_nm for m in ms],
+                backend=ms[0].config.backend)
+            self._rest = self.batch.get_state()
+        self._singles = {i: (_HalfSarcomereSteps if muscles[i].plain else _DriverSteps)(
+            [muscles[i]]) for i in self.others}
+
+    def run(self, dt: float, n: int, cmds: Sequence[Mapping[str, float]]
+            ) -> tuple[Any, int, int, float]:
+        results: list[Any] = [None] * len(self.muscles)
+        bad, residual = 0, math.nan
+        if self.batch is not None:
+            fa = np.array([cmds[i]["activation"] for i in self.plain])
+            length = np.array([cmds[i]["length_cmd_nm"] for i in self.plain])
+            step = self.batch.step
+            for _ in range(n):
+                r = step(dt, fa, length)
+            for j, i in enumerate(self.plain):
+                results[i] = r.cell(j)
+        for i, single in self._singles.items():
+            r_i, _, b, res = single.run(dt, n, (cmds[i],))
+            results[i] = r_i
+            bad += b
+            if not math.isnan(res):
+                residual = res
+        return results, n, bad, residual
+
+    def last(self) -> Any:
+        results: list[Any] = [None] * len(self.muscles)
+        if self.batch is not None:
+            last = self.batch.last
+            for j, i in enumerate(self.plain):
+                results[i] = last.cell(j)
+        for i, single in self._singles.items():
+            results[i] = single.last()
+        return results
+
+    def published(self, results: Sequence[Any]) -> tuple[tuple, ...]:
+        out = []
+        for i, r in enumerate(results):
+            single = self._singles.get(i)
+            if single is None:
+                area = self.muscles[i].area_m2
+                out.append((r.force * area if area > 0 else r.force, r.f_bound, bool(r.slack),
+                            r.hs_length))
+            else:
+                out.append(single.published(r)[0])
+        return tuple(out)
+
+    def raw_of(self, i: int, r: Any) -> tuple[float, float, float, float]:
+        single = self._singles.get(i)
+        return _HalfSarcomereSteps.raw(r) if single is None else single.raw(r)
+
+    def reset(self, index: int | None = None) -> None:
+        for i in (range(len(self.muscles)) if index is None else (index,)):
+            if i in self._singles:
+                self._singles[i].reset()
+        if self.batch is None:
+            return
+        if index is None:
+            self.batch.reset()
+        elif index in self.plain:  # that cell back to rest, the others as they are
+            j = self.plain.index(index)
+            state = self.batch.get_state()
+            for key in ("n", "hs_length_nm", "cmd_length_nm", "f_act"):
+                state[key][j] = self._rest[key][j]
+            self.batch.set_state(state)
+
+    def get_state(self) -> dict[str, Any]:
+        return {"batch": None if self.batch is None else self.batch.get_state(),
+                "muscles": {self.muscles[i].name: s.get_state()
+                            for i, s in self._singles.items()}}
+
+    def set_state(self, state: Mapping[str, Any], kind: str) -> None:
+        if kind != self.state_kind:
+            raise ValueError(f"a {kind} state does not fit a set of {len(self.muscles)} "
+                             f"muscles")
+        if self.batch is not None:
+            self.batch.set_state(state["batch"])
+        for i, s in self._singles.items():
+            s.set_state(state["muscles"][self.muscles[i].name], s.state_kind)
+
+    @property
+    def backend(self) -> str:
+        if self.batch is not None:
+            return self.batch.backend
+        return next(iter(self._singles.values())).backend
+
+
 class MuscleLoop:
-    """One muscle's ticks: commands held, steps due on a clock, outputs of each tick.
+    """The ticks of one or more muscles: commands held, steps due on a clock, outputs.
 
     Args:
-        driver: the muscle (its config gives the mode and thus the outputs).
-        commands: the commands of the mode, validated on arrival and held.
-        dt_s: model time step, s.
-        area_m2: cross-section area that scales published force to N (0: stress,
-            N m^-2); mtu mode publishes the tendon force in N whatever the area.
+        muscles: the muscles (names unique), stepped in this order.
+        dt_s: model time step, s (the same for every muscle).
         max_catchup_steps: the most steps one tick runs; the rest are skipped.
         anchor_offset_ns: see :class:`StepScheduler` (half a step on the wall clock).
     """
 
-    def __init__(self, driver: MuscleDriver, commands: CommandSet, dt_s: float, *,
-                 area_m2: float = 0.0, max_catchup_steps: int = 1000,
-                 anchor_offset_ns: int = 0) -> None:
-        cfg = driver.config
-        self.config = cfg
-        self.driver = driver
-        self.commands = commands
+    def __init__(self, muscles: Sequence[Muscle], dt_s: float, *,
+                 max_catchup_steps: int = 1000, anchor_offset_ns: int = 0) -> None:
+        self.muscles = tuple(muscles)
+        if not self.muscles:
+            raise ValueError("a muscle loop needs at least one muscle")
+        names = [m.name for m in self.muscles]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"muscle name(s) {', '.join(map(repr, dup))} given twice")
         self.dt_s = float(dt_s)
-        #: Area that scales published force, m^2 (may change between ticks in length mode).
-        self.area_m2 = float(area_m2)
         self.scheduler = StepScheduler(dt_s, max_catchup_steps, anchor_offset_ns)
-        self.command_keys, self.output_keys = mode_topics(cfg.mode, cfg.activation,
-                                                          cfg.spindle)
-        self._steps: _HalfSarcomereSteps | _DriverSteps = (
-            _HalfSarcomereSteps(driver) if is_plain_length_mode(cfg)
-            else _DriverSteps(driver, self.output_keys))
+        if len(self.muscles) > 1:
+            self._steps: _HalfSarcomereSteps | _DriverSteps | _SetSteps = _SetSteps(
+                self.muscles)
+        elif self.muscles[0].plain:
+            self._steps = _HalfSarcomereSteps(self.muscles)
+        else:
+            self._steps = _DriverSteps(self.muscles)
         #: Ticks that ran steps (or tried to).
         self.ticks = 0
         #: Steps whose solver did not converge, since start.
         self.unconverged_steps = 0
         #: The most steps one tick ran.
         self.max_steps_per_tick = 0
-        #: Steps run since start or the last reset (the next tick's first step index).
+        #: Steps run since start or the last reset of all muscles (the next tick's first
+        #: step index).
         self.steps_since_reset = 0
         self._pending_reset = 1
+        self._pending_muscle_resets: set[int] = set()
+
+    @classmethod
+    def single(cls, driver: MuscleDriver, commands: CommandSet | None, dt_s: float, *,
+               area_m2: float = 0.0, **kwargs: Any) -> MuscleLoop:
+        """A loop of one (unnamed) muscle."""
+        return cls([Muscle("", driver, commands, area_m2)], dt_s, **kwargs)
+
+    # --------------------------------------------- the first (or only) muscle
+    @property
+    def muscle(self) -> Muscle:
+        """The first muscle (the only one of a single-muscle loop)."""
+        return self.muscles[0]
+
+    @property
+    def driver(self) -> MuscleDriver:
+        """The first muscle's driver."""
+        return self.muscles[0].driver
+
+    @property
+    def config(self) -> Any:
+        """The first muscle's DriverConfig."""
+        return self.muscles[0].driver.config
+
+    @property
+    def commands(self) -> CommandSet | None:
+        """The first muscle's command set."""
+        return self.muscles[0].commands
+
+    @property
+    def command_keys(self) -> tuple[str, ...]:
+        """The first muscle's command keys."""
+        return self.muscles[0].command_keys
+
+    @property
+    def output_keys(self) -> tuple[str, ...]:
+        """The first muscle's output keys."""
+        return self.muscles[0].output_keys
+
+    @property
+    def area_m2(self) -> float:
+        """The first muscle's area, m^2."""
+        return self.muscles[0].area_m2
+
+    @area_m2.setter
+    def area_m2(self, value: float) -> None:
+        self.muscles[0].area_m2 = float(value)
 
     # ------------------------------------------------------------------ ticks
     def tick(self, clock_ns: Callable[[], int], record: bool = False) -> TickResult:
@@ -210,7 +414,7 @@ class MuscleLoop:
                 later than its arrival).
             record: also build the tick's :class:`TickRecord` (for recorders).
         """
-        cmds = self.commands.snapshot()
+        cmds = tuple(m.commands.snapshot() for m in self.muscles)
         now_ns = clock_ns()
         plan = self.scheduler.plan(now_ns)
         if plan.n_steps == 0:
@@ -230,26 +434,50 @@ class MuscleLoop:
         self.steps_since_reset = first + done
         rec = None
         if record:
-            rec = TickRecord(first, done, cmds.get("activation", math.nan),
-                             cmds.get("length_cmd_nm", math.nan), self._pending_reset,
-                             now_ns, cmds)
+            c0 = cmds[0]
+            resets = ()
+            if len(cmds) > 1:
+                resets = tuple(int(i in self._pending_muscle_resets)
+                               for i in range(len(cmds)))
+            rec = TickRecord(first, done, c0.get("activation", math.nan),
+                             c0.get("length_cmd_nm", math.nan), self._pending_reset,
+                             now_ns, c0, cmds if len(cmds) > 1 else (), resets)
         self._pending_reset = 0
-        return TickResult(now_ns, plan, done, steps.published(r, self.area_m2), bad,
-                          residual, error, rec)
+        self._pending_muscle_resets.clear()
+        return TickResult(now_ns, plan, done, steps.published(r), bad, residual, error, rec)
 
     def reset(self, now_ns: int | None = None) -> None:
-        """Back to the initial state: model at rest, initial commands, schedule forgotten
-        (re-anchored at ``now_ns`` if given and non-zero, else at the next tick)."""
+        """Every muscle back to its initial state: model at rest, initial commands; the
+        schedule forgotten (re-anchored at ``now_ns`` if given and non-zero, else at the
+        next tick)."""
         self._steps.reset()
         self.steps_since_reset = 0
-        self.commands.reset()
+        for m in self.muscles:
+            m.commands.reset()
         self.scheduler.reset(now_ns)
         self._pending_reset = 1
+
+    def reset_muscle(self, name: str) -> None:
+        """One muscle back to rest with its initial commands; the others and the schedule
+        go on. Raises KeyError for an unknown name."""
+        index = self.index(name)
+        self._steps.reset(index)
+        self.muscles[index].commands.reset()
+        self._pending_muscle_resets.add(index)
+
+    def index(self, name: str) -> int:
+        """The position of a muscle by name; KeyError naming the known ones."""
+        for i, m in enumerate(self.muscles):
+            if m.name == name:
+                return i
+        raise KeyError(f"no muscle {name!r} (muscles: "
+                       f"{', '.join(m.name for m in self.muscles)})")
 
     # ------------------------------------------------------------------ state
     @property
     def state_kind(self) -> str:
-        """``half_sarcomere`` (plain length mode) or ``driver``: the form of :meth:`get_state`."""
+        """The form of :meth:`get_state`: ``half_sarcomere`` (one muscle, plain length
+        mode), ``driver`` (one muscle) or ``muscle_set``."""
         return self._steps.state_kind
 
     @property
@@ -258,58 +486,71 @@ class MuscleLoop:
         return self._steps.backend
 
     def get_state(self) -> dict[str, Any]:
-        """The muscle's state (:attr:`state_kind` form), for :meth:`set_state`."""
+        """The muscles' state (:attr:`state_kind` form), for :meth:`set_state`."""
         return self._steps.get_state()
 
     def set_state(self, state: Mapping[str, Any], kind: str, steps_since_reset: int = 0) -> None:
-        """Restore a state of form ``kind`` (``driver`` or ``half_sarcomere``); a driver
-        state also fits the plain length mode. Raises ValueError, KeyError, TypeError or
-        ModelInputError if it does not fit."""
+        """Restore a state of form ``kind``; a driver state also fits the plain length
+        mode. Raises ValueError, KeyError, TypeError or ModelInputError if it does not fit."""
         self._steps.set_state(state, kind)
         self.steps_since_reset = int(steps_since_reset)
         self._pending_reset = 0
 
     # ------------------------------------------------------------------ replay
-    def replay(self, n_steps: np.ndarray, commands: Mapping[str, np.ndarray],
-               reset: np.ndarray, area_m2: np.ndarray) -> dict[str, np.ndarray]:
-        """Re-run recorded ticks: outputs per tick (published keys plus :data:`RAW_OUTPUTS`).
+    def replay(self, n_steps: np.ndarray, commands: Sequence[Mapping[str, np.ndarray]],
+               reset: np.ndarray, area_m2: Sequence[np.ndarray],
+               muscle_resets: Sequence[np.ndarray] = ()) -> list[dict[str, np.ndarray]]:
+        """Re-run recorded ticks: per muscle, outputs per tick (its published keys plus
+        :data:`RAW_OUTPUTS`).
 
         Args:
             n_steps: steps of each tick.
-            commands: driver command name -> per-tick value (the tick's commands).
-            reset: per tick, whether the muscle was reset just before it.
-            area_m2: per tick, the area the published force was scaled with, m^2.
+            commands: per muscle, driver command name -> per-tick value.
+            reset: per tick, whether every muscle was reset just before it.
+            area_m2: per muscle, per tick, the area the published force was scaled with.
+            muscle_resets: per muscle, per tick, whether that muscle alone was reset
+                just before it (several muscles only).
 
         A tick of 0 steps reports the state's last outputs. Raises
         :class:`~xbridge_ros.core.model.ModelInputError` (with the tick index in
         ``args[1]``) if the model refuses a step.
         """
         T = len(n_steps)
-        out = {k: np.empty(T, dtype=bool if k == "slack" else np.float64)
-               for k in self.output_keys + RAW_OUTPUTS}
+        out = [{k: np.empty(T, dtype=bool if k == "slack" else np.float64)
+                for k in m.output_keys + RAW_OUTPUTS} for m in self.muscles]
         if isinstance(self._steps, _HalfSarcomereSteps):
-            self._replay_blocks(n_steps, commands, reset, area_m2, out)
+            self._replay_blocks(n_steps, commands[0], reset, area_m2[0], out[0])
             return out
         steps, dt = self._steps, self.dt_s
-        names = tuple(commands)
-        cols = tuple(commands[n] for n in names)
+        names = [tuple(c) for c in commands]
+        raw = steps.raw_of if isinstance(steps, _SetSteps) else (lambda i, r: steps.raw(r))
         for k in range(T):
             if reset[k]:
                 steps.reset()
+            for i, flags in enumerate(muscle_resets):
+                if flags[k]:
+                    steps.reset(i)
+            for i, m in enumerate(self.muscles):
+                m.area_m2 = float(area_m2[i][k])
             n = int(n_steps[k])
             if n:
+                cmds = tuple({nm: float(c[nm][k]) for nm in ns}
+                             for c, ns in zip(commands, names))
                 try:
-                    r = steps.run(dt, n, {nm: float(c[k]) for nm, c in zip(names, cols)})[0]
+                    r = steps.run(dt, n, cmds)[0]
                 except ModelInputError as exc:
                     raise ModelInputError(str(exc), k) from None
             else:
                 r = steps.last()
-            self._store(out, k, steps.published(r, float(area_m2[k])), steps.raw(r))
+            results = r if isinstance(steps, _SetSteps) else (r,)
+            for i, (values, r_i) in enumerate(zip(steps.published(r), results)):
+                self._store(out[i], self.muscles[i].output_keys, k, values, raw(i, r_i))
         return out
 
-    def _store(self, out: dict[str, np.ndarray], k: int, values: Sequence[Any],
+    @staticmethod
+    def _store(out: dict[str, np.ndarray], keys: Sequence[str], k: int, values: Sequence[Any],
                raw: Sequence[float]) -> None:
-        for key, v in zip(self.output_keys, values):
+        for key, v in zip(keys, values):
             out[key][k] = v
         for key, v in zip(RAW_OUTPUTS, raw):
             out[key][k] = v
@@ -317,8 +558,10 @@ class MuscleLoop:
     def _replay_blocks(self, n_steps: np.ndarray, commands: Mapping[str, np.ndarray],
                        reset: np.ndarray, area_m2: np.ndarray,
                        out: dict[str, np.ndarray]) -> None:
-        """The plain length mode's replay: runs of ticks as one HalfSarcomere.run call."""
-        hs, dt = self._steps.hs, self.dt_s
+        """One muscle in the plain length mode: runs of ticks as one HalfSarcomere.run."""
+        steps: _HalfSarcomereSteps = self._steps  # type: ignore[assignment]
+        hs, dt = steps.hs, self.dt_s
+        keys = self.muscles[0].output_keys
         f_act, cmd = commands["activation"], commands["length_cmd_nm"]
         n_steps = np.asarray(n_steps, dtype=np.int64)
         T = len(n_steps)
@@ -348,8 +591,8 @@ class MuscleLoop:
                 stress[k:j][keep] = r["force"][ends[keep]]
             for i in np.flatnonzero(~keep):  # a tick of 0 steps: the state's last outputs
                 last = hs.last
-                self._store(out, k + i, self._steps.published(last, 0.0),
-                            self._steps.raw(last))
+                self._store(out, keys, k + i, (last.force, last.f_bound, last.slack,
+                                               last.hs_length), steps.raw(last))
                 stress[k + i] = last.force
             k = j
         area = np.asarray(area_m2, dtype=np.float64)

@@ -165,6 +165,6 @@ def build_loop(v: Mapping[str, Any], *, sim_time: bool) -> MuscleLoop:
         driver.set_state(saved)
     except (ModelInputError, ParameterError) as exc:
         raise MuscleConfigError(f"model: {exc}") from None
-    return MuscleLoop(driver, commands, dt, area_m2=float(v["cross_section_area_m2"]),
-                      max_catchup_steps=int(v["max_catchup_steps"]),
-                      anchor_offset_ns=0 if sim_time else int(round(dt * 5e8)))
+    return MuscleLoop.single(driver, commands, dt, area_m2=float(v["cross_section_area_m2"]),
+                             max_catchup_steps=int(v["max_catchup_steps"]),
+                             anchor_offset_ns=0 if sim_time else int(round(dt * 5e8)))

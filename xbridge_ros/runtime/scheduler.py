@@ -71,7 +71,12 @@ class TickRecord:
             (``activation``, ``calcium_M`` (mol/L), ``length_cmd_nm`` (nm),
             ``mtu_length_m`` (m), ``force_cmd`` (N, or N m^-2 when the node's area is 0),
             ``gamma_dynamic``, ``gamma_static``); ``f_act`` / ``cmd_length_nm`` are NaN
-            in modes without an activation / length command.
+            in modes without an activation / length command. With several muscles:
+            the first muscle's.
+        muscle_commands: with several muscles, every muscle's ``commands`` (loop order);
+            empty for one muscle.
+        muscle_resets: with several muscles, per muscle 1 if it alone was reset just
+            before these steps; empty for one muscle.
     """
 
     first_step_index: int
@@ -81,6 +86,8 @@ class TickRecord:
     reset_flag: int
     clock_ns: int
     commands: Mapping[str, float] = field(default_factory=dict)
+    muscle_commands: tuple[Mapping[str, float], ...] = ()
+    muscle_resets: tuple[int, ...] = ()
 
 
 class StepScheduler:
