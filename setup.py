@@ -36,6 +36,8 @@ setup(
             "ros-rclpy",
             "ros-std-msgs",
             "ros-std-srvs",
+            "ros-sensor-msgs",
+            "ros-diagnostic-msgs",
             "ros-rosgraph-msgs",
             "ros-rcl-interfaces",
             "ros-builtin-interfaces",

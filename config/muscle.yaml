@@ -4,6 +4,7 @@
 # Write floating-point values with a decimal point: 1160.0, not 1160.
 /**:
   ros__parameters:
+    muscles: []                 # names of several muscles (their parameters as <name>.<p>); [] = one (read-only)
     dt_s: 0.001                 # model time step, s (read-only at runtime)
     publish_rate_hz: 1000.0     # tick rate on the node clock, Hz (runtime-changeable)
     preset: thesis              # thesis | thesis_passive | gaussian_quartic (read-only)
@@ -13,6 +14,7 @@
     cross_section_area_m2: 0.0  # 0 = force as stress N m^-2; > 0 = force in N
     qos_depth: 10               # KEEP_LAST depth of all topics (read-only)
     qos_reliability: reliable   # reliable | best_effort (read-only)
+    qos_command_reliability: reliable  # of the command subscriptions; best-effort publishers get a twin (read-only)
     max_catchup_steps: 1000     # most steps one tick may run; beyond: skipped and warned
     length_cmd_min_nm: 500.0    # accepted length command range, nm
     length_cmd_max_nm: 2500.0

@@ -51,10 +51,12 @@ from typing import Any, Protocol
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
@@ -63,11 +65,17 @@ from ..core.model import HalfSarcomere
 from ..recording import RecordingError
 from ..runtime.commands import CommandRejected
 from ..runtime.loop import MuscleLoop
-from ..runtime.muscle_config import MuscleConfigError, build_loop
+from ..runtime.muscle_config import MuscleConfigError, build_loop, check_muscle_names
 from ..runtime.scheduler import TickRecord
 from ..runtime.throttle import ThrottledReporter
 from ..runtime.ticker import WallTicker
-from .muscle_parameters import EXECUTORS, MUSCLE_PARAMETERS, TICK_SOURCES
+from .muscle_io import ArrayCommands, MuscleStateOutputs
+from .muscle_parameters import (
+    EXECUTORS,
+    MUSCLE_PARAMETERS,
+    TICK_SOURCES,
+    muscle_parameter_specs,
+)
 from .node_process import run_node
 from .parameters import declare_parameters, undeclared_overrides
 from .recording_control import RecordingControl
@@ -140,10 +148,17 @@ class MuscleNode(Node):
     def _setup(self) -> None:
         v = declare_parameters(self, PARAMETERS.values(), NodeStartupError)
         log = self.get_logger()
-        unknown = undeclared_overrides(self, ("use_sim_time",))
-        if unknown:
-            log.warning(f"ignoring unknown parameter(s) {', '.join(unknown)} (not parameters "
-                        f"of muscle_node; a typo? see docs/muscle_node.md)")
+        try:
+            names = check_muscle_names(list(v["muscles"]))
+        except MuscleConfigError as exc:
+            raise NodeStartupError(str(exc)) from None
+        per_muscle: dict[str, dict[str, Any]] = {}
+        for name in names:  # <name>.<parameter>, defaulting to the node-level value
+            mv = dict(v)
+            for key, value in declare_parameters(self, muscle_parameter_specs(name, v),
+                                                 NodeStartupError).items():
+                mv[key[len(name) + 1:]] = value
+            per_muscle[name] = mv
         #: Whether the node runs on /clock (fixed for the node's life).
         self.use_sim_time = bool(self.get_parameter("use_sim_time").value)
         sim = self.use_sim_time
@@ -179,11 +194,11 @@ class MuscleNode(Node):
         #: The exception that stopped the tick thread, or None.
         self.tick_error: BaseException | None = None
         try:
-            self._loop = build_loop(v, sim_time=sim)
+            self._loop = build_loop(v, sim_time=sim, muscles=per_muscle)
         except MuscleConfigError as exc:
             raise NodeStartupError(str(exc)) from None
         loop = self._loop
-        self._cmd = loop.commands
+        self._cmd = loop.commands  # the first (or only) muscle's
         self._initial_length = float(v["initial_length_nm"])
         cfg = loop.config
         self._mode, self._act_input, self._spindle = cfg.mode, cfg.activation, cfg.spindle
@@ -191,6 +206,15 @@ class MuscleNode(Node):
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(v["qos_depth"]),
                          reliability=_RELIABILITY[v["qos_reliability"]],
                          durability=DurabilityPolicy.VOLATILE)
+        if v["qos_command_reliability"] not in _RELIABILITY:
+            raise NodeStartupError(
+                f"parameter qos_command_reliability={v['qos_command_reliability']!r} must "
+                f"be one of {', '.join(_RELIABILITY)}")
+        # commands: best effort by default, which every publisher reaches (a reliable
+        # subscription misses best-effort publishers)
+        cmd_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(v["qos_depth"]),
+                             reliability=_RELIABILITY[v["qos_command_reliability"]],
+                             durability=DurabilityPolicy.VOLATILE)
         self._recorders: list[MuscleRecorder] = []
         self._tick_intervals_ns: deque[int] = deque(maxlen=_STATS_LEN)
         self._tick_work_ns: deque[int] = deque(maxlen=_STATS_LEN)
@@ -201,19 +225,44 @@ class MuscleNode(Node):
         self._warn_clock = ThrottledReporter(WARN_INTERVAL_S, log.warning)
         # warning, like every other reporter: rclpy refuses two severities from one call site
         self._warn_model = ThrottledReporter(WARN_INTERVAL_S, log.warning)
+        # a ~/reset flood must not flood the log (a call site of its own: rclpy refuses two
+        # severities from one, and the reporters above emit warnings)
+        self._info_reset = ThrottledReporter(WARN_INTERVAL_S, lambda text: log.info(text))
 
-        # output key -> (publisher, message); published in the loop's output order
-        self._pubs: dict[str, tuple[Any, Any]] = {}
-        for key in loop.output_keys:
-            typ = Bool if key == "slack" else Float64
-            self._pubs[key] = (self.create_publisher(typ, key, qos), typ())
+        # One muscle (no `muscles`): its topics at the node's namespace, with rclpy's QoS
+        # overrides; several: under each muscle's name, with the node's QoS parameters
+        # (thousands of override parameters would slow the start-up).
+        single = len(loop.muscles) == 1 and not loop.muscles[0].name
+        overrides = QoSOverridingOptions.with_default_policies() if single else None
+        cmd_overrides = QoSOverridingOptions.with_default_policies() if single else None
+        #: per muscle: output key -> (publisher, message), in the muscle's output order
+        self._muscle_pubs: list[dict[str, tuple[Any, Any]]] = []
+        self._warn_cmd: dict[tuple[int, str], ThrottledReporter] = {}
+        for i, m in enumerate(loop.muscles):
+            prefix = f"{m.name}/" if m.name else ""
+            pubs = {}
+            for key in m.output_keys:
+                typ = Bool if key == "slack" else Float64
+                pubs[key] = (self.create_publisher(typ, prefix + key, qos,
+                                                   qos_overriding_options=overrides), typ())
+            self._muscle_pubs.append(pubs)
+            for topic in m.command_keys:
+                self._warn_cmd[(i, topic)] = ThrottledReporter(WARN_INTERVAL_S, log.warning)
+                self.subscribe_command(Float64, prefix + topic,
+                                       self._command_callback(i, topic), cmd_qos,
+                                       cmd_overrides)
+            if m.name:
+                self.create_service(Trigger, f"~/{m.name}/reset",
+                                    self._locked(self._reset_one_callback(m.name)))
+        self._pubs = self._muscle_pubs[0]
         self._pub_force = self._pubs["force"][0]
         self._pub_keys = loop.output_keys
-        self._pub_list = tuple(self._pubs.values())
-        self._warn_cmd: dict[str, ThrottledReporter] = {}
-        for topic in loop.command_keys:
-            self._warn_cmd[topic] = ThrottledReporter(WARN_INTERVAL_S, log.warning)
-            self.create_subscription(Float64, topic, self._command_callback(topic), qos)
+        self._pub_lists = tuple(tuple(p.values()) for p in self._muscle_pubs)
+        self._state_out = MuscleStateOutputs(
+            self, loop, [m.name or self.get_name() for m in loop.muscles], qos,
+            QoSOverridingOptions.with_default_policies())
+        self._array_cmds = ArrayCommands(self, loop, cmd_qos,
+                                         QoSOverridingOptions.with_default_policies())
         self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
         self._clock = self.get_clock()
         if self.tick_source == "thread":
@@ -244,6 +293,10 @@ class MuscleNode(Node):
                 self._recording.start(v["record_path"])
             except RecordingError as exc:
                 raise NodeStartupError(f"record_path: {exc}") from None
+        unknown = undeclared_overrides(self, ("use_sim_time",))
+        if unknown:
+            log.warning(f"ignoring unknown parameter(s) {', '.join(unknown)} (not parameters "
+                        f"of muscle_node; a typo? see docs/muscle_node.md)")
         force_unit = "N" if loop.area_m2 > 0 else "N m^-2"
         log.info(
             f"muscle ready: mode {self._mode}, activation {self._act_input}, spindle "
@@ -266,40 +319,71 @@ class MuscleNode(Node):
                 self._recorders.remove(recorder)
 
     # --------------------------------------------------------------- commands
-    def _command(self, topic: str, value: float) -> None:
+    def hold_command(self, i: int, topic: str, value: float) -> None:
+        """A command for muscle ``i`` on its command topic ``topic`` (unprefixed key)."""
         if not self._recorders:
-            self._hold(topic, value)
+            self._hold(i, topic, value)
             return
         # while recording, store and record under the lock together, so that no tick
         # runs between them: the command log stays in cause-and-effect order with the
         # tick records (a tick that used a command is logged after it)
         with self._lock:
-            ok, reason = self._hold(topic, value)
+            ok, reason = self._hold(i, topic, value)
             t_ns = self._clock.now().nanoseconds
+            name = self._loop.muscles[i].name
+            key = f"{name}/{topic}" if name else topic
             for r in self._recorders:
-                r.on_command(t_ns, topic, float(value), ok, reason)
+                r.on_command(t_ns, key, float(value), ok, reason)
 
-    def _hold(self, topic: str, value: float) -> tuple[bool, str]:
-        """Validate and hold one command; (accepted, reason if rejected)."""
+    def _hold(self, i: int, topic: str, value: float) -> tuple[bool, str]:
+        """Validate and hold one command of muscle ``i``; (accepted, reason if rejected)."""
+        m = self._loop.muscles[i]
+        cmd = m.commands
         try:
-            self._cmd.set(topic, value)
+            cmd.set(topic, value)
             ok, reason = True, ""
         except CommandRejected as exc:
             ok, reason = False, str(exc)
-            spec = self._cmd.spec(topic)
-            held = self._cmd.values[spec.name]
+            spec = cmd.spec(topic)
+            held = cmd.values[spec.name]
             unit = f" {spec.unit}" if spec.unit else ""
-            self._warn_cmd[topic].report(
-                f"rejected {topic} command: {reason}; keeping the last good value "
-                f"({topic} {held!r}{unit}; {self._cmd.rejected_total} rejected so far)")
+            who = f"muscle {m.name}: " if m.name else ""
+            self._warn_cmd[(i, topic)].report(
+                f"{who}rejected {topic} command: {reason}; keeping the last good value "
+                f"({topic} {held!r}{unit}; {cmd.rejected_total} rejected so far)")
         return ok, reason
 
-    def _command_callback(self, topic: str):
+    def subscribe_command(self, msg_type: Any, topic: str, callback: Any, qos: Any,
+                          overrides: Any = None) -> Any:
+        """A command subscription that every publisher reaches: with the reliable default,
+        the first best-effort publisher that cannot match it (an incompatible-QoS event)
+        gets a best-effort twin subscription with the same callback (logged once; a
+        reliable publisher then delivers to both, which holding a value tolerates)."""
+        twin: list[Any] = []
+
+        def incompatible(info: Any) -> None:
+            if twin or info.last_policy_kind != QoSPolicyKind.RELIABILITY:
+                return
+            be = QoSProfile(history=qos.history, depth=qos.depth,
+                            reliability=ReliabilityPolicy.BEST_EFFORT,
+                            durability=qos.durability)
+            twin.append(self.create_subscription(msg_type, topic, callback, be))
+            self.get_logger().info(
+                f"a best-effort publisher on {self.resolve_topic_name(topic)} cannot reach "
+                f"the reliable command subscription; added a best-effort one for it")
+
+        events = SubscriptionEventCallbacks(incompatible_qos=incompatible) \
+            if qos.reliability == ReliabilityPolicy.RELIABLE else None
+        return self.create_subscription(msg_type, topic, callback, qos,
+                                        qos_overriding_options=overrides,
+                                        event_callbacks=events)
+
+    def _command_callback(self, i: int, topic: str):
         # Without the lock unless recording: holding a value is one dict store (the tick
         # copies the dict, both atomic under the GIL), and a command flood must not take
         # the lock from the tick thread message by message.
         def cb(msg: Float64) -> None:
-            self._command(topic, msg.data)
+            self.hold_command(i, topic, msg.data)
         return cb
 
     # ------------------------------------------------------------------- tick
@@ -342,7 +426,7 @@ class MuscleNode(Node):
         if recorders:
             for r in recorders:
                 r.on_tick_applied(res.record)
-        self._publish(res.now_ns, res.values[0])
+        self._publish(res.now_ns, res.values)
         self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
 
     def _report(self, res: Any) -> None:
@@ -366,16 +450,18 @@ class MuscleNode(Node):
         if res.error:
             self._warn_model.report(res.error)
 
-    def _publish(self, now_ns: int, values: Sequence[Any]) -> None:
-        """Publish one tick's outputs, ``values`` in the order of the output topics."""
-        for (pub, msg), value in zip(self._pub_list, values):
-            # a topic nobody subscribes to (yet) costs only the count (about a third of
-            # an unmatched publish); DDS would deliver the message to no one anyway
-            if pub.get_subscription_count():
-                msg.data = value
-                pub.publish(msg)
+    def _publish(self, now_ns: int, values: Sequence[Sequence[Any]]) -> None:
+        """Publish one tick's outputs: per muscle, values in its output topics' order."""
+        for pubs, muscle_values in zip(self._pub_lists, values):
+            for (pub, msg), value in zip(pubs, muscle_values):
+                # a topic nobody subscribes to (yet) costs only the count (about a third
+                # of an unmatched publish); DDS would deliver the message to no one anyway
+                if pub.get_subscription_count():
+                    msg.data = value
+                    pub.publish(msg)
+        self._state_out.publish(values)
         if self._recorders:
-            out = dict(zip(self._pub_keys, values))
+            out = dict(zip(self._pub_keys, values[0]))
             for rec in self._recorders:
                 rec.on_outputs(now_ns, out)
 
@@ -393,10 +479,24 @@ class MuscleNode(Node):
         with self._lock:
             loop = self._loop
             loop.reset()
+            self._state_out.forget()
             now_ns = self._clock.now().nanoseconds
             if self.use_sim_time:
                 loop.scheduler.reset(now_ns)
             return now_ns
+
+    def _reset_one_callback(self, name: str):
+        def cb(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            self._loop.reset_muscle(name)
+            self._state_out.forget(self._loop.index(name))
+            m = self._loop.muscles[self._loop.index(name)]
+            held = ", ".join(f"{k} {v!r}" for k, v in m.commands.values.items())
+            response.success = True
+            response.message = (f"muscle {name} reset: L={m.config.initial_hs_length_nm} nm, "
+                                f"commands {held}, no heads bound")
+            self._info_reset.report(response.message)
+            return response
+        return cb
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
@@ -405,7 +505,9 @@ class MuscleNode(Node):
         held = ", ".join(f"{k} {v!r}" for k, v in self._cmd.values.items())
         response.message = (f"reset at {now_ns} ns: L={self._initial_length} nm, "
                             f"commands {held}, no heads bound")
-        self.get_logger().info(response.message)
+        if len(self._loop.muscles) > 1:
+            response.message = f"reset all {len(self._loop.muscles)} muscles at {now_ns} ns"
+        self._info_reset.report(response.message)
         return response
 
     # ------------------------------------------------------------- parameters
@@ -416,6 +518,14 @@ class MuscleNode(Node):
                 successful=False,
                 reason="use_sim_time cannot change while the model runs (it would switch the "
                        "clock the step schedule is anchored to); restart the node")
+        several = len(self._loop.muscles) > 1
+        shared = {"cross_section_area_m2", "length_cmd_min_nm", "length_cmd_max_nm"} & set(new)
+        if several and shared:
+            return SetParametersResult(
+                successful=False,
+                reason=f"{', '.join(sorted(shared))}: with several muscles the node-level "
+                       f"value is only the default of <muscle>.{sorted(shared)[0]}, which "
+                       f"is set at start-up")
         if "cross_section_area_m2" in new and self._mode != "length" \
                 and float(new["cross_section_area_m2"]) != self._loop.area_m2:
             return SetParametersResult(
@@ -481,8 +591,9 @@ class MuscleNode(Node):
 
     @property
     def rejected_commands(self) -> int:
-        """Command messages rejected since start."""
-        return self._cmd.rejected_total
+        """Command messages rejected since start (every muscle, and whole arrays)."""
+        return (sum(m.commands.rejected_total for m in self._loop.muscles)
+                + self._array_cmds.rejected_total)
 
     @property
     def held_command(self) -> dict[str, float]:
@@ -539,7 +650,7 @@ class MuscleNode(Node):
                 f"skipped_steps={sched.skipped_total} "
                 f"max_steps_per_tick={self.max_steps_per_tick} "
                 f"clock_jumps_back={sched.clock_jumps_back} "
-                f"rejected_commands={self._cmd.rejected_total} "
+                f"rejected_commands={self.rejected_commands} "
                 f"tick_interval_us_median={med} tick_interval_us_p99={pct(iv, 0.99)} "
                 f"tick_interval_us_max={max(iv) / 1e3 if iv else math.nan:.1f} "
                 f"tick_jitter_us_median={pct(jitter, 0.5)} "

@@ -51,6 +51,14 @@ assert tuple(_SPINDLE_GAINS) == SPINDLE_GAIN_FIELDS
 #: name -> spec of every muscle_node parameter.
 MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
     ParameterSpec(
+        'muscles', [],
+        'names of the muscles this node runs, all on one clock and one dt_s (a limb in one '
+        'node); empty = one muscle with the topics at the node\'s namespace (as before '
+        'muscles existed). Each muscle takes the per-muscle parameters as <name>.<parameter> '
+        '(e.g. biceps.mode, biceps.cross_section_area_m2), defaulting to the node-level '
+        'values, and has its topics under <name>/',
+        constraints='distinct names, each a valid ROS name token'),
+    ParameterSpec(
         'dt_s', 0.001,
         'model time step, s; each tick runs floor(clock elapsed / dt) - steps done so far',
         range=(1e-06, 0.1)),
@@ -90,6 +98,13 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
     ParameterSpec(
         'qos_reliability', 'reliable',
         'reliability of all command and output topics',
+        constraints='reliable | best_effort'),
+    ParameterSpec(
+        'qos_command_reliability', 'reliable',
+        'reliability of the command subscriptions: reliable (default; a best-effort '
+        'publisher that appears gets a best-effort twin subscription, so every publisher '
+        'reaches the node) or best_effort (one subscription; reliable publishers then '
+        'deliver best-effort)',
         constraints='reliable | best_effort'),
     ParameterSpec(
         'max_catchup_steps', 1000,
@@ -209,3 +224,22 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
                   desc + " (spindle_enabled, no spindle_params_file)", range=rng)
     for f, (desc, rng) in _SPINDLE_GAINS.items()
 ])
+
+#: The parameters that each muscle of ``muscles`` takes as ``<name>.<parameter>``
+#: (read-only; default: the node-level value). The others are the node's.
+PER_MUSCLE = tuple(n for n in MUSCLE_PARAMETERS if n not in (
+    "muscles", "dt_s", "publish_rate_hz", "qos_depth", "qos_reliability",
+    "qos_command_reliability",
+    "max_catchup_steps", "record_path", "executor", "tick_source"))
+
+
+def muscle_parameter_specs(name: str, node_values: dict) -> list[ParameterSpec]:
+    """The per-muscle parameters of muscle ``name``: ``name.<p>`` for every :data:`PER_MUSCLE`
+    parameter, defaulting to the node-level value ``node_values[p]``."""
+    out = []
+    for p in PER_MUSCLE:
+        s = MUSCLE_PARAMETERS[p]
+        out.append(ParameterSpec(f"{name}.{p}", node_values[p],
+                                 f"muscle {name}: {s.description}", s.range, True,
+                                 s.constraints))
+    return out

@@ -21,7 +21,8 @@ class ParameterSpec:
 
     Attributes:
         name: parameter name (units in it, e.g. ``dt_s``).
-        default: default value; its Python type is the parameter's type.
+        default: default value; its Python type is the parameter's type (a list: a string
+            array, declared typed so that it may be given empty).
         description: what it is, with units.
         range: inclusive ``(lo, hi)`` of a number (integer for int parameters), or None.
         read_only: True if it cannot change after start-up.
@@ -77,10 +78,16 @@ def declare_parameters(node: Any, specs: Iterable[ParameterSpec],
         InvalidParameterValueException,
         ParameterException,
     )
+    from rclpy.parameter import Parameter
 
     values = {}
     for spec in specs:
         try:
+            if isinstance(spec.default, list):  # a string array, maybe empty
+                value = node.declare_parameter(spec.name, Parameter.Type.STRING_ARRAY,
+                                               descriptor(spec)).value
+                values[spec.name] = list(value) if value is not None else []
+                continue
             values[spec.name] = node.declare_parameter(spec.name, spec.default,
                                                        descriptor(spec)).value
         except InvalidParameterTypeException as exc:

@@ -10,7 +10,8 @@ recording, tests and other front ends build exactly the node's muscle.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import re
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from ..core.driver import ACTIVATIONS, MODES, DriverConfig, MuscleDriver
@@ -19,7 +20,10 @@ from ..core.mtu import ISOMETRIC_STRESS_N_PER_M2, TENDON_KINDS, TendonParams
 from ..core.params import HalfSarcomereParams, ParameterError, preset
 from ..core.spindle import SpindleParams
 from .commands import CommandRejected, CommandSet, CommandSpec
-from .loop import MuscleLoop
+from .loop import Muscle, MuscleLoop
+
+#: A muscle name: a ROS name token.
+_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 #: Spindle gains exposed as parameters ``spindle_<field>`` (SpindleParams fields).
 SPINDLE_GAIN_FIELDS = (
@@ -135,36 +139,69 @@ def command_specs(v: Mapping[str, Any], driver: MuscleDriver) -> list[CommandSpe
     return specs
 
 
-def build_loop(v: Mapping[str, Any], *, sim_time: bool) -> MuscleLoop:
-    """The muscle loop the parameter values describe, checked by one trial step.
+def build_muscle(name: str, v: Mapping[str, Any], dt_s: float) -> Muscle:
+    """One muscle of the values ``v`` (the per-muscle parameters), checked by one trial
+    step of ``dt_s``. Raises MuscleConfigError naming the muscle (when it has a name)."""
+    try:
+        params = load_model_params(v["preset"], v["params_file"])
+        try:
+            driver = MuscleDriver(driver_config(v, params))
+        except (ParameterError, ModelInputError) as exc:
+            raise MuscleConfigError(f"model: {exc}") from None
+        try:
+            commands = CommandSet(command_specs(v, driver))
+        except MuscleConfigError:
+            raise
+        except (ValueError, CommandRejected) as exc:
+            raise MuscleConfigError(f"initial command: {exc}") from None
+        try:  # a trial step with the initial commands (e.g. dt too long for the rates)
+            saved = driver.get_state()
+            driver.step(dt_s, commands.snapshot())
+            driver.set_state(saved)
+        except (ModelInputError, ParameterError) as exc:
+            raise MuscleConfigError(f"model: {exc}") from None
+    except MuscleConfigError as exc:
+        if name:
+            raise MuscleConfigError(f"muscle {name}: {exc}") from None
+        raise
+    return Muscle(name, driver, commands, float(v["cross_section_area_m2"]))
+
+
+def check_muscle_names(names: Sequence[str]) -> tuple[str, ...]:
+    """The ``muscles`` names, checked: distinct, each a ROS name token (letters, digits,
+    underscores; not starting with a digit). Raises MuscleConfigError."""
+    seen: set[str] = set()
+    for n in names:
+        if not _TOKEN.fullmatch(n):
+            raise MuscleConfigError(
+                f"parameter muscles: {n!r} is not a valid muscle name (letters, digits and "
+                f"underscores, not starting with a digit: it names topics and parameters)")
+        if n in seen:
+            raise MuscleConfigError(f"parameter muscles: {n!r} is given twice")
+        seen.add(n)
+    return tuple(names)
+
+
+def build_loop(v: Mapping[str, Any], *, sim_time: bool,
+               muscles: Mapping[str, Mapping[str, Any]] | None = None) -> MuscleLoop:
+    """The muscle loop the parameter values describe, each muscle checked by a trial step.
 
     Args:
         v: parameter name -> value (every parameter of muscle_node's table).
         sim_time: whether the node runs on ``/clock`` (the schedule's anchor then lies on
             the anchoring reading; on the wall clock half a step before it, so that tick
             jitter below half a step changes no step count).
+        muscles: muscle name -> its per-muscle values (``v`` with its own overrides), in
+            loop order; None or empty = one unnamed muscle of ``v``.
 
     Raises:
-        MuscleConfigError: a value is invalid (the message names it).
+        MuscleConfigError: a value is invalid (the message names it, and the muscle).
     """
-    params = load_model_params(v["preset"], v["params_file"])
-    try:
-        driver = MuscleDriver(driver_config(v, params))
-    except (ParameterError, ModelInputError) as exc:
-        raise MuscleConfigError(f"model: {exc}") from None
-    try:
-        commands = CommandSet(command_specs(v, driver))
-    except (ValueError, CommandRejected) as exc:
-        if isinstance(exc, MuscleConfigError):
-            raise
-        raise MuscleConfigError(f"initial command: {exc}") from None
     dt = float(v["dt_s"])
-    try:  # a trial step with the initial commands (e.g. dt too long for the rates)
-        saved = driver.get_state()
-        driver.step(dt, commands.snapshot())
-        driver.set_state(saved)
-    except (ModelInputError, ParameterError) as exc:
-        raise MuscleConfigError(f"model: {exc}") from None
-    return MuscleLoop.single(driver, commands, dt, area_m2=float(v["cross_section_area_m2"]),
-                             max_catchup_steps=int(v["max_catchup_steps"]),
-                             anchor_offset_ns=0 if sim_time else int(round(dt * 5e8)))
+    if muscles:
+        check_muscle_names(list(muscles))
+        built = [build_muscle(name, mv, dt) for name, mv in muscles.items()]
+    else:
+        built = [build_muscle("", v, dt)]
+    return MuscleLoop(built, dt, max_catchup_steps=int(v["max_catchup_steps"]),
+                      anchor_offset_ns=0 if sim_time else int(round(dt * 5e8)))

@@ -141,6 +141,15 @@ class StepScheduler:
         """True once a non-zero clock reading has anchored the schedule."""
         return self.t0_ns is not None
 
+    @property
+    def model_time_ns(self) -> int | None:
+        """The clock time at which the last step run (or skipped) ends, ns: the anchor
+        plus the steps consumed times dt (None before the schedule is anchored). This is
+        the stamp of the outputs a tick publishes."""
+        if self.t0_ns is None:
+            return None
+        return self.t0_ns + round(self.consumed * self.dt_s * 1e9)
+
     def target_steps(self, now_ns: int) -> int:
         """Steps that should have been consumed at clock time now_ns since the anchor."""
         if self.t0_ns is None:
