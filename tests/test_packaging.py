@@ -20,7 +20,7 @@ EXECUTABLES = ("muscle_node", "protocol_player", "xbridge")
 #: rosdep keys known to rosdistro; every other key must be defined in rosdep/xbridge_ros.yaml
 ROSDISTRO_KEYS = {
     "rclpy", "std_msgs", "std_srvs", "rosgraph_msgs", "ament_index_python",
-    "rcl_interfaces", "builtin_interfaces",
+    "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "diagnostic_msgs",
     "python3-numpy", "python3-scipy", "python3-yaml", "python3-matplotlib", "python3-numba",
     "python3-pytest", "python3-hypothesis",
 }
