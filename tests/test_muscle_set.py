@@ -57,6 +57,9 @@ def test_three_muscles_in_one_node_match_the_offline_loop_with_stamped_states(
     activity: list = []
     probe.node.create_subscription(JointState, "/limb/muscle_activity", activity.append, 100)
     arrays = probe.node.create_publisher(Float64MultiArray, "/limb/activations", 10)
+    from diagnostic_msgs.msg import DiagnosticArray
+    diags: list = []
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
     t = probe.start(spinner, node, 100 * 10**9, pause_s=0.03)
     end = time.monotonic() + 5
     while arrays.get_subscription_count() == 0 and time.monotonic() < end:
@@ -89,6 +92,17 @@ def test_three_muscles_in_one_node_match_the_offline_loop_with_stamped_states(
     names = list(activity[-1].name)
     assert names[:2] == ["a/bound_fraction", "a/slack"] and len(names) == 6
     assert activity[-1].position[0] == want[0][1]
+    end = time.monotonic() + 3  # /diagnostics, once a second
+    while not diags and time.monotonic() < end:
+        time.sleep(0.05)
+    status = {s.name: s for s in diags[-1].status}
+    loop_status = status["/limb/muscle: muscle loop"]
+    values = {kv.key: kv.value for kv in loop_status.values}
+    assert values["rejected_commands"] == "2" and values["recording"] == "off"
+    assert int(values["ticks"]) >= 30 and "steps" in values and "tick_jitter_p99_us" in values
+    assert {"/limb/muscle: muscle a", "/limb/muscle: muscle c"} <= set(status)
+    held = {kv.key: kv.value for kv in status["/limb/muscle: muscle c"].values}
+    assert held["held_force_cmd"] == "40000" and held["mode"] == "force"
     node.close()
     spinner.executor.remove_node(node)
     spinner.executor.remove_node(probe.node)
@@ -108,3 +122,26 @@ def test_bad_muscle_set_parameters_fail_with_one_line_naming_the_muscle(
     from xbridge_ros.ros.muscle_node import NodeStartupError
     with pytest.raises(NodeStartupError, match=message.replace("(", r"\(").replace(")", r"\)")):
         _node(ros_context, **extra)
+
+
+@pytest.mark.ros
+def test_sim_time_without_clock_warns_that_the_node_waits(ros_domain) -> None:
+    import subprocess
+
+    from conftest import installed_executable
+    proc = subprocess.Popen([installed_executable("muscle_node"), "--ros-args", "-p",
+                             "use_sim_time:=true", "-p", "dt:=0.001"],
+                            stderr=subprocess.PIPE, text=True)
+    lines, end = [], time.monotonic() + 20
+    try:
+        while time.monotonic() < end:
+            line = proc.stderr.readline()
+            lines.append(line)
+            if "no /clock has arrived" in line:
+                break
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)
+    text = "".join(lines)
+    assert "ignoring unknown parameter(s) dt" in text  # the typo for dt_s is named
+    assert "no /clock has arrived" in text

@@ -76,6 +76,7 @@ from .muscle_parameters import (
     TICK_SOURCES,
     muscle_parameter_specs,
 )
+from .node_health import NodeHealth
 from .node_process import run_node
 from .parameters import declare_parameters, undeclared_overrides
 from .recording_control import RecordingControl
@@ -293,6 +294,9 @@ class MuscleNode(Node):
                 self._recording.start(v["record_path"])
             except RecordingError as exc:
                 raise NodeStartupError(f"record_path: {exc}") from None
+        #: The outputs of the last published tick, per muscle (empty before the first).
+        self.last_outputs: tuple = ((),) * len(loop.muscles)
+        self._health = NodeHealth(self)
         unknown = undeclared_overrides(self, ("use_sim_time",))
         if unknown:
             log.warning(f"ignoring unknown parameter(s) {', '.join(unknown)} (not parameters "
@@ -427,6 +431,7 @@ class MuscleNode(Node):
             for r in recorders:
                 r.on_tick_applied(res.record)
         self._publish(res.now_ns, res.values)
+        self.last_outputs = res.values
         self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
 
     def _report(self, res: Any) -> None:
@@ -583,6 +588,31 @@ class MuscleNode(Node):
     def max_steps_per_tick(self) -> int:
         """The most steps one tick ran."""
         return self._loop.max_steps_per_tick
+
+    @property
+    def caught_up_ticks(self) -> int:
+        """Ticks that ran more than one step (late ticks catching up, or dt < period)."""
+        return self._loop.caught_up_ticks
+
+    @property
+    def publish_rate_hz(self) -> float:
+        """The tick rate asked for, Hz."""
+        return 1e9 / self._timer.timer_period_ns
+
+    @property
+    def recording(self) -> dict[str, Any]:
+        """The recording's state (``off``, ``recording``, ``failed``), path, bytes written,
+        messages and the error that stopped it ("" if none)."""
+        return self._recording.status()
+
+    def jitter_p99_us(self, last: int = 2000) -> float:
+        """p99 of |tick interval - period| over the last ``last`` ticks, us (NaN if none)."""
+        iv = list(self._tick_intervals_ns)[-last:]
+        if not iv:
+            return math.nan
+        period = self._timer.timer_period_ns
+        s = sorted(abs(x - period) for x in iv)
+        return s[min(len(s) - 1, int(0.99 * len(s)))] / 1e3
 
     @property
     def skipped_steps(self) -> int:

@@ -45,6 +45,7 @@ class RecordingControl:
         self._outputs = outputs
         self._locked = locked
         self.recorder: McapRecorder | None = None
+        self._failed = ""
         self._flush_timer = None
         node.create_service(SetBool, "~/record", locked(self._on_record))
 
@@ -87,6 +88,22 @@ class RecordingControl:
             0.25, self._locked(rec.maybe_flush), clock=Clock(clock_type=ClockType.STEADY_TIME))
         log.info(f"recording to {rec.path}")
         return rec
+
+    def status(self) -> dict[str, Any]:
+        """state (``off``, ``recording`` or ``failed``), path, bytes on disk, messages
+        written and the error that stopped the last recording ("" if none)."""
+        rec = self.recorder
+        if rec is None:
+            return {"state": "off", "path": "", "bytes": 0, "messages": 0,
+                    "failed": self._failed}
+        if rec.failed:
+            self._failed = rec.failed
+        try:
+            size = rec.writer.mcap_path.stat().st_size
+        except OSError:
+            size = 0
+        return {"state": "failed" if rec.failed else "recording", "path": str(rec.path),
+                "bytes": size, "messages": rec.message_count, "failed": rec.failed or ""}
 
     def target(self, path: str) -> Path:
         """The file to record to: ``path`` (or a free numbered variant of it), else

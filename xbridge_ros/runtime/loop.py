@@ -352,6 +352,8 @@ class MuscleLoop:
         self.unconverged_steps = 0
         #: The most steps one tick ran.
         self.max_steps_per_tick = 0
+        #: Ticks that ran more than one step.
+        self.caught_up_ticks = 0
         #: Steps run since start or the last reset of all muscles (the next tick's first
         #: step index).
         self.steps_since_reset = 0
@@ -431,6 +433,8 @@ class MuscleLoop:
         if done == 0:
             return TickResult(now_ns, plan, 0, (), bad, residual, error)
         self.max_steps_per_tick = max(self.max_steps_per_tick, done)
+        if done > 1:
+            self.caught_up_ticks += 1
         self.steps_since_reset = first + done
         rec = None
         if record:

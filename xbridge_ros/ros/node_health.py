@@ -1,0 +1,145 @@
+"""muscle_node's health, once a second: ``/diagnostics`` and the warnings a log needs.
+
+:class:`NodeHealth` runs on a steady-clock timer (so it also runs when a sim-time node's
+``/clock`` stands still) and
+
+* publishes a ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics`` (the topic
+  ``rqt_robot_monitor`` and the diagnostic aggregator read) with one status for the node
+  (``<node>: muscle loop``: achieved tick rate, tick jitter p99, ticks and steps, skipped
+  and caught-up steps, rejected commands, non-converged solver steps, recording state and
+  bytes written) and one per muscle (``<node>: muscle <name>``: slack, bound fraction,
+  held commands); levels: WARN when the tick rate is below 95 % of ``publish_rate_hz``,
+  steps were skipped, commands rejected or solver steps did not converge in the last
+  period, or a recording stopped on an error; ERROR when the tick thread failed;
+* warns (throttled by the period) while ``use_sim_time`` is on and nothing publishes
+  ``/clock`` (the node waits for it and runs no step);
+* warns once, in the first seconds, when another node in the graph has the same fully
+  qualified name (their topics and services would mix).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+
+#: Period of the health timer, s.
+PERIOD_S = 1.0
+#: How long after start-up a duplicate node name is looked for, s.
+DUPLICATE_CHECK_S = 5.0
+
+
+def _kv(key: str, value: Any) -> KeyValue:
+    if isinstance(value, float):
+        value = f"{value:.6g}"
+    return KeyValue(key=key, value=str(value))
+
+
+class NodeHealth:
+    """The 1 Hz health check of a MuscleNode (see the module docstring).
+
+    Args:
+        node: the MuscleNode (its public statistics are read; nothing is written).
+        publish: whether to publish ``/diagnostics`` (the warnings are always on).
+    """
+
+    def __init__(self, node: Any, publish: bool = True) -> None:
+        self._node = node
+        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10) if publish \
+            else None
+        self._started = time.monotonic()
+        self._duplicate_checked = False
+        self._last = self._counters()
+        self._last_t = time.monotonic()
+        self._timer = node.create_timer(PERIOD_S, self._on_timer,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _counters(self) -> dict[str, int]:
+        n = self._node
+        return {"ticks": n.ticks, "skipped": n.skipped_steps, "rejected": n.rejected_commands,
+                "unconverged": n.unconverged_steps, "caught_up": n.caught_up_ticks}
+
+    def _on_timer(self) -> None:
+        node = self._node
+        log = node.get_logger()
+        if node.use_sim_time and node.get_clock().now().nanoseconds == 0:
+            log.warning("use_sim_time is on and no /clock has arrived: the muscle waits "
+                        "for /clock and runs no step (is the simulator or clock publisher "
+                        "running, on this ROS_DOMAIN_ID?)")
+        if not self._duplicate_checked and time.monotonic() - self._started > 1.0:
+            self._check_duplicates()
+        now = time.monotonic()
+        counters = self._counters()
+        if self._pub is not None and self._pub.get_subscription_count():
+            with node.lock:  # consistent reads of the loop between ticks
+                self._pub.publish(self._message(counters, now - self._last_t))
+        self._last, self._last_t = counters, now
+
+    def _check_duplicates(self) -> None:
+        node = self._node
+        fqn = node.get_fully_qualified_name()
+        same = [1 for name, ns in node.get_node_names_and_namespaces()
+                if (ns.rstrip("/") + "/" + name) == fqn]
+        if len(same) > 1:
+            node.get_logger().warning(
+                f"{len(same)} nodes named {fqn} are in the graph: their topics and services "
+                f"mix (give each muscle_node its own name or namespace, e.g. -r __ns:=/left)")
+            self._duplicate_checked = True
+        elif time.monotonic() - self._started > DUPLICATE_CHECK_S:
+            self._duplicate_checked = True
+
+    def _message(self, c: dict[str, int], elapsed_s: float) -> DiagnosticArray:
+        node = self._node
+        d = {k: c[k] - self._last[k] for k in c}
+        rate_hz = d["ticks"] / elapsed_s if elapsed_s > 0 else 0.0
+        want_hz = node.publish_rate_hz
+        rec = node.recording
+        level, why = DiagnosticStatus.OK, []
+        if node.tick_error is not None:
+            level, why = DiagnosticStatus.ERROR, [f"ticking stopped: {node.tick_error!r}"]
+        else:
+            if rate_hz < 0.95 * want_hz and not node.use_sim_time:
+                why.append(f"tick rate {rate_hz:.0f} Hz < 95 % of {want_hz:g} Hz")
+            for key, text in (("skipped", "steps skipped"), ("rejected", "commands rejected"),
+                              ("unconverged", "solver steps not converged")):
+                if d[key]:
+                    why.append(f"{d[key]} {text}")
+            if rec["failed"]:
+                why.append(rec["failed"])
+            if why:
+                level = DiagnosticStatus.WARN
+        fqn = node.get_fully_qualified_name()
+        status = DiagnosticStatus(
+            level=level, name=f"{fqn}: muscle loop", hardware_id=fqn,
+            message="; ".join(why) if why else "running",
+            values=[_kv("tick_rate_hz", rate_hz), _kv("publish_rate_hz", want_hz),
+                    _kv("tick_jitter_p99_us", node.jitter_p99_us()),
+                    _kv("ticks", c["ticks"]), _kv("steps", node.loop.scheduler.steps_total),
+                    _kv("skipped_steps", c["skipped"]), _kv("caught_up_ticks", c["caught_up"]),
+                    _kv("max_steps_per_tick", node.max_steps_per_tick),
+                    _kv("rejected_commands", c["rejected"]),
+                    _kv("unconverged_steps", c["unconverged"]),
+                    _kv("recording", rec["state"]), _kv("recording_path", rec["path"]),
+                    _kv("recording_bytes", rec["bytes"]),
+                    _kv("recording_messages", rec["messages"])])
+        out = [status]
+        for m, values in zip(node.loop.muscles, node.last_outputs):
+            label = m.name or node.get_name()
+            kv = [_kv("mode", m.config.mode)]
+            if values:
+                kv += [_kv(k, float(v) if not isinstance(v, bool) else v)
+                       for k, v in zip(m.output_keys, values)]
+            kv += [_kv(f"held_{k}", v) for k, v in m.commands.values.items()]
+            slack = bool(values) and bool(values[m.output_keys.index("slack")])
+            out.append(DiagnosticStatus(
+                level=DiagnosticStatus.OK, name=f"{fqn}: muscle {label}", hardware_id=fqn,
+                message="slack" if slack else "taut" if values else "no step yet",
+                values=kv))
+        return DiagnosticArray(header=_header(node), status=out)
+
+
+def _header(node: Any) -> Any:
+    from std_msgs.msg import Header
+    return Header(stamp=node.get_clock().now().to_msg())
