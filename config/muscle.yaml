@@ -5,6 +5,7 @@
 /**:
   ros__parameters:
     muscles: []                 # names of several muscles (their parameters as <name>.<p>); [] = one (read-only)
+    per_muscle_topics: true     # with muscles: the std_msgs topics of each muscle too (read-only)
     dt_s: 0.001                 # model time step, s (read-only at runtime)
     publish_rate_hz: 1000.0     # tick rate on the node clock, Hz (runtime-changeable)
     preset: thesis              # thesis | thesis_passive | gaussian_quartic (read-only)

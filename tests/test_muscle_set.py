@@ -145,3 +145,35 @@ def test_sim_time_without_clock_warns_that_the_node_waits(ros_domain) -> None:
     text = "".join(lines)
     assert "ignoring unknown parameter(s) dt" in text  # the typo for dt_s is named
     assert "no /clock has arrived" in text
+
+
+@pytest.mark.ros
+def test_a_recorded_muscle_set_replays_bit_identically(ros_context, spinner, tmp_path,
+                                                       capsys) -> None:
+    from xbridge_ros.cli.main import main as xbridge
+    from xbridge_ros.replay import replay_file, verify
+
+    run = tmp_path / "set.mcap"
+    node = _node(ros_context, record_path=str(run), **{"c.spindle_enabled": True,
+                                                        "c.spindle_settle_s": 0.0})
+    probe = SimTimeProbe(ros_context, "/limb", ("a/activation", "b/activation",
+                                                "c/activation", "c/force_cmd", "a/length_cmd"),
+                         ("a/force", "c/spindle/ia_rate"), name="rec_probe",
+                         command_settle_s=0.03)
+    t = probe.start(spinner, node, 50 * 10**9, pause_s=0.03)
+    probe.command(**{"a/activation": 1.0, "b/activation": 0.3, "c/activation": 1.0,
+                     "c/force_cmd": 3e4})
+    for k in range(1, 21):
+        if k == 10:
+            probe.command(**{"a/length_cmd": 1120.0})
+        probe.tick(t + k * 2 * 10**6)
+    node.close()
+    spinner.executor.remove_node(node)
+    node.destroy_node()
+    rec, info, result = replay_file(run, verify_outputs=True)
+    assert [m.name for m in info.muscles] == MUSCLES and result.n_ticks == 20
+    devs, _ = verify(rec, info, result)
+    assert len(devs) == 4 * 3 + 2 and all(d.mismatches == 0 for d in devs), devs
+    assert xbridge(["replay", str(run), "--verify", "--out", str(tmp_path / "o.csv")]) == 0
+    header = (tmp_path / "o.csv").read_text().splitlines()[0]
+    assert "c.spindle/ia_rate" in header and "b.force" in header

@@ -41,7 +41,7 @@ import dataclasses
 import json
 import math
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +77,22 @@ OUTPUT_TYPES = {k: BOOL if k == "slack" else FLOAT64 for k in ALL_OUTPUTS}
 COMMAND_TYPES = {k: FLOAT64 for k in ALL_COMMANDS}
 
 
+def set_applied_fields(muscles: Sequence[tuple[str, Sequence[str]]]) -> tuple[str, ...]:
+    """The applied fields of a recording of several muscles: :data:`APPLIED_FIELDS` (of the
+    first muscle, as for one), then per muscle ``<name>.reset_flag`` (1: that muscle alone
+    was reset just before the tick), ``<name>.cross_section_area_m2`` and
+    ``<name>.<field>`` for each of its commands (:data:`COMMAND_FIELDS`).
+
+    Args:
+        muscles: per muscle, its name and its MuscleDriver command names.
+    """
+    out = list(APPLIED_FIELDS)
+    for name, commands in muscles:
+        out += [f"{name}.reset_flag", f"{name}.cross_section_area_m2"]
+        out += [f"{name}.{COMMAND_FIELDS[c]}" for c in commands]
+    return tuple(out)
+
+
 def applied_row(record: Any, area_m2: float) -> tuple[float, ...]:
     """The applied record (:data:`APPLIED_FIELDS`) of a :class:`TickRecord`."""
     cmds = record.commands
@@ -86,6 +102,24 @@ def applied_row(record: Any, area_m2: float) -> tuple[float, ...]:
             float(cmds.get("calcium_M", nan)), float(cmds.get("mtu_length_m", nan)),
             float(cmds.get("force_cmd", nan)), float(cmds.get("gamma_dynamic", nan)),
             float(cmds.get("gamma_static", nan)))
+
+
+def _base_key(key: str) -> str:
+    """The output/command key of a channel key: ``force`` of ``force`` and of ``biceps/force``."""
+    if key in OUTPUT_TYPES or key in COMMAND_TYPES:
+        return key
+    return key.split("/", 1)[1]
+
+
+def muscle_blocks(record: Any, muscles: Sequence[tuple[str, Sequence[str], Callable[[], float]]]
+                  ) -> tuple[float, ...]:
+    """The per-muscle applied fields of a tick of several muscles (:func:`set_applied_fields`)."""
+    out: list[float] = []
+    for i, (_name, commands, area) in enumerate(muscles):
+        cmds = record.muscle_commands[i]
+        out += [float(record.muscle_resets[i]), float(area())]
+        out += [float(cmds[c]) for c in commands]
+    return tuple(out)
 
 
 def _state_classes() -> dict[str, type]:
@@ -155,7 +189,8 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
                  output_topics: Mapping[str, str], model_state: Mapping[str, Any],
                  steps_since_reset: int, started_clock_ns: int,
                  driver_config: Mapping[str, Any],
-                 state_kind: str = "driver") -> dict[str, str]:
+                 state_kind: str = "driver",
+                 muscles: Sequence[Mapping[str, Any]] = ()) -> dict[str, str]:
     """The ``xbridge`` metadata record of a muscle_node recording (all values ``str``).
 
     Args:
@@ -179,7 +214,14 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
         started_clock_ns: node clock when recording started, ns.
         driver_config: :meth:`DriverConfig.to_dict` of the node's driver (mode, activation
             path, tendon, spindle, area, the resolved backend), JSON-safe.
-        state_kind: ``driver`` or ``half_sarcomere`` (what ``model_state`` is).
+        state_kind: ``driver``, ``half_sarcomere`` or ``muscle_set`` (what
+            ``model_state`` is).
+        muscles: for a node of several muscles, per muscle (loop order) a JSON-safe dict:
+            ``name``, ``driver_config`` (DriverConfig.to_dict), ``commands`` (MuscleDriver
+            command names), ``initial_activation``; stored as ``muscles_json``, with the
+            applied fields of :func:`set_applied_fields`. ``command_topics`` and
+            ``output_topics`` then have keys ``<name>/<key>``; the other single-muscle
+            keys describe the first muscle.
     """
     return {
         "format": FORMAT,
@@ -193,7 +235,9 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
         "node": node_name,
         "use_sim_time": "true" if use_sim_time else "false",
         "applied_topic": applied_topic,
-        "applied_fields": json.dumps(list(APPLIED_FIELDS)),
+        "applied_fields": json.dumps(list(
+            set_applied_fields([(m["name"], m["commands"]) for m in muscles]) if muscles
+            else APPLIED_FIELDS)),
         "command_topics": json.dumps(dict(command_topics)),
         "output_topics": json.dumps(dict(output_topics)),
         "driver_config_json": json.dumps(dict(driver_config)),
@@ -205,7 +249,7 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
         "start_steps_since_reset": str(int(steps_since_reset)),
         "started_clock_ns": str(int(started_clock_ns)),
         "time_base": "node clock (/clock under use_sim_time, else system time), ns",
-    }
+    } | ({"muscles_json": json.dumps([dict(m) for m in muscles])} if muscles else {})
 
 
 class McapRecorder:
@@ -234,21 +278,26 @@ class McapRecorder:
                  applied_topic: str, area_m2: Callable[[], float], qos: Any = None,
                  resolve: Callable[[str], str] | None = None,
                  on_error: Callable[[str], None] | None = None,
-                 flush_interval_s: float = 0.5) -> None:
+                 flush_interval_s: float = 0.5,
+                 muscles: Sequence[tuple[str, Sequence[str], Callable[[], float]]] = ()
+                 ) -> None:
         self._commands = dict(command_topics)
         self._out = dict(output_topics)
         self._applied = applied_topic
         self._area = area_m2
         self._resolve = resolve
         self._on_error = on_error
-        topics = {name: COMMAND_TYPES.get(k, FLOAT64) for k, name in self._commands.items()}
-        topics.update({name: OUTPUT_TYPES[k] for k, name in self._out.items()})
+        self._muscles = tuple(muscles)
+        topics = {name: COMMAND_TYPES.get(_base_key(k), FLOAT64)
+                  for k, name in self._commands.items()}
+        topics.update({name: OUTPUT_TYPES[_base_key(k)] for k, name in self._out.items()})
         topics[applied_topic] = FLOAT64_MULTI_ARRAY
         self.writer = RecordingWriter(path, topics, metadata={METADATA_NAME: dict(metadata)},
                                       qos=qos, flush_interval_s=flush_interval_s)
         self.path = self.writer.bag_dir or self.writer.mcap_path
         self.failed: str | None = None
-        self._outputs = tuple((k, name, OUTPUT_TYPES[k] == BOOL) for k, name in self._out.items())
+        self._outputs = tuple((k, name, OUTPUT_TYPES[_base_key(k)] == BOOL)
+                              for k, name in self._out.items())
 
     @property
     def closed(self) -> bool:
@@ -289,7 +338,10 @@ class McapRecorder:
         if self.failed:
             return
         try:
-            self.writer.write(self._applied, record.clock_ns, applied_row(record, self._area()))
+            row = applied_row(record, self._area())
+            if self._muscles:
+                row += muscle_blocks(record, self._muscles)
+            self.writer.write(self._applied, record.clock_ns, row)
         except RecordingError as exc:
             self._fail(exc)
 

@@ -61,7 +61,7 @@ from ..recording.recorder import (
     OUTPUT_TYPES,
     state_from_json,
 )
-from ..runtime.loop import MuscleLoop
+from ..runtime.loop import Muscle, MuscleLoop
 from ..runtime.modes import BASE_OUTPUTS, is_plain_length_mode
 
 #: Outputs compared by :func:`verify` in every mode (plus the mode's others in the recording).
@@ -101,7 +101,11 @@ class RunInfo:
     driver_config: DriverConfig
     """The driver configuration (for first-version recordings: length mode, direct)."""
     start_state_kind: str
-    """``driver`` (a MuscleDriver state) or ``half_sarcomere`` (first version)."""
+    """``driver`` (a MuscleDriver state), ``half_sarcomere`` or ``muscle_set``."""
+    muscles: tuple = ()
+    """For a recording of several muscles, its :class:`RecordedMuscle` s (loop order)."""
+    output_keys: tuple[str, ...] = ()
+    """The recorded output keys (channel keys of ``output_topics``), in a fixed order."""
 
 
 @dataclass
@@ -207,18 +211,23 @@ def run_info(rec: Recording) -> RunInfo:
     missing = [f for f in need if f not in fields]
     if missing:
         raise ReplayError(f"applied records lack field(s) {', '.join(missing)}")
-    unknown = [f for f in fields if f not in APPLIED_FIELDS]
+    muscles = _muscles(meta, fields) if "muscles_json" in meta else ()
+    allowed = set(APPLIED_FIELDS) | {f for m in muscles for f in m.fields.values()} \
+        | {f"{m.name}.{x}" for m in muscles for x in ("reset_flag", "cross_section_area_m2")}
+    unknown = [f for f in fields if f not in allowed]
     if unknown:
         raise ReplayError(f"applied field(s) {', '.join(unknown)} are not supported by this "
                           f"xbridge_ros {__version__} (recorded by "
                           f"{meta.get('package_version', '?')})")
     commands = _meta_json(meta, "command_topics")
     outputs = _meta_json(meta, "output_topics")
+    base = tuple(f"{m.name}/{k}" for m in muscles for k in BASE_OUTPUTS) if muscles \
+        else BASE_OUTPUTS
     for name, value, keys in (("command_topics", commands, ()),
-                              ("output_topics", outputs, BASE_OUTPUTS)):
+                              ("output_topics", outputs, base)):
         if not (isinstance(value, dict) and set(keys) <= set(value)):
             raise ReplayError(f"metadata {name} must name the topics {', '.join(keys)}")
-    bad = [k for k in outputs if k not in OUTPUT_TYPES]
+    bad = [k for k in outputs if _base_key(k, muscles) not in OUTPUT_TYPES]
     if bad:
         raise ReplayError(f"output topic(s) {', '.join(bad)} are not supported by this "
                           f"xbridge_ros {__version__}")
@@ -236,7 +245,57 @@ def run_info(rec: Recording) -> RunInfo:
         command_topics=dict(commands), output_topics=dict(outputs), start_state=state,
         start_steps_since_reset=int(meta.get("start_steps_since_reset", "0")),
         package_version=meta.get("package_version", ""), metadata=dict(meta),
-        driver_config=cfg, start_state_kind=kind)
+        driver_config=cfg, start_state_kind=kind, muscles=muscles,
+        output_keys=_output_keys(outputs, muscles))
+
+
+@dataclass(frozen=True)
+class RecordedMuscle:
+    """One muscle of a recording of several (metadata ``muscles_json``)."""
+
+    name: str
+    driver_config: DriverConfig
+    fields: dict[str, str]
+    """MuscleDriver command name -> its applied field (``<name>.<field>``)."""
+
+
+def _muscles(meta: dict[str, str], fields: list[str]) -> tuple[RecordedMuscle, ...]:
+    data = _meta_json(meta, "muscles_json")
+    if not (isinstance(data, list) and data):
+        raise ReplayError("metadata muscles_json must be a non-empty JSON list")
+    out = []
+    for m in data:
+        try:
+            name = str(m["name"])
+            cfg = DriverConfig.from_dict(m["driver_config"])
+            commands = [str(c) for c in m["commands"]]
+        except (KeyError, TypeError, ValueError, ParameterError) as exc:
+            raise ReplayError(f"metadata muscles_json: {exc!r}") from None
+        f = {c: f"{name}.{COMMAND_FIELDS[c]}" for c in commands if c in COMMAND_FIELDS}
+        need = [x for x in (*f.values(), f"{name}.reset_flag", f"{name}.cross_section_area_m2")
+                if x not in fields]
+        if need:
+            raise ReplayError(f"applied records lack field(s) {', '.join(need)}")
+        out.append(RecordedMuscle(name, cfg, f))
+    return tuple(out)
+
+
+def _base_key(key: str, muscles: Sequence[RecordedMuscle]) -> str:
+    """``force`` of the channel key ``force`` and, in a recording of several muscles, of
+    ``<muscle>/force``."""
+    if muscles and "/" in key and key.split("/", 1)[0] in {m.name for m in muscles}:
+        return key.split("/", 1)[1]
+    return key
+
+
+def _output_keys(outputs: dict[str, str], muscles: Sequence[RecordedMuscle]
+                 ) -> tuple[str, ...]:
+    """The recorded output keys in a fixed order: one muscle in :data:`OUTPUT_TYPES`
+    order; several muscle by muscle, each in that order."""
+    if not muscles:
+        return tuple(k for k in OUTPUT_TYPES if k in outputs)
+    return tuple(f"{m.name}/{k}" for m in muscles for k in OUTPUT_TYPES
+                 if f"{m.name}/{k}" in outputs)
 
 
 def load_run(path: str | os.PathLike[str], *, need_outputs: bool = False,
@@ -258,7 +317,8 @@ def load_run(path: str | os.PathLike[str], *, need_outputs: bool = False,
     rec = read_recording(path)
     info = run_info(rec)
     required = {info.applied_topic: FLOAT64_MULTI_ARRAY}
-    outputs = {name: OUTPUT_TYPES[k] for k, name in info.output_topics.items()}
+    outputs = {name: OUTPUT_TYPES[_base_key(k, info.muscles)]
+               for k, name in info.output_topics.items()}
     commands = {name: FLOAT64 for name in info.command_topics.values()}
     if need_outputs:
         required.update(outputs)
@@ -317,11 +377,16 @@ def make_loop(info: RunInfo, backend: str | None = None) -> MuscleLoop:
     ``backend`` (default: the recorded one)."""
     cfg = info.driver_config
     want = backend or (info.backend if is_plain_length_mode(cfg) else cfg.backend)
-    if want != cfg.backend:
-        cfg = cfg.replace(backend=want)
     try:
-        loop = MuscleLoop.single(MuscleDriver(cfg), None, info.dt_s)
-    except (ParameterError, ModelInputError) as exc:
+        if info.muscles:
+            loop = MuscleLoop([Muscle(m.name, MuscleDriver(
+                m.driver_config.replace(backend=backend or m.driver_config.backend)))
+                for m in info.muscles], info.dt_s)
+        else:
+            if want != cfg.backend:
+                cfg = cfg.replace(backend=want)
+            loop = MuscleLoop.single(MuscleDriver(cfg), None, info.dt_s)
+    except (ParameterError, ModelInputError, ValueError) as exc:
         raise ReplayError(f"metadata driver_config_json: {exc}") from None
     if info.start_state is not None:
         try:
@@ -351,17 +416,29 @@ def resimulate(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
     loop = make_loop(info, backend)
     idx = {f: i for i, f in enumerate(info.applied_fields)}
     n_steps = applied[:, idx["n_steps"]].astype(np.int64)
-    commands = {name: applied[:, idx[COMMAND_FIELDS[name]]]
-                for name in driver_command_names(info.driver_config)}
+    reset = applied[:, idx["reset_flag"]] != 0
+    if info.muscles:
+        commands = [{c: applied[:, idx[f]] for c, f in m.fields.items()} for m in info.muscles]
+        areas = [applied[:, idx[f"{m.name}.cross_section_area_m2"]] for m in info.muscles]
+        resets = [applied[:, idx[f"{m.name}.reset_flag"]] != 0 for m in info.muscles]
+    else:
+        commands = [{name: applied[:, idx[COMMAND_FIELDS[name]]]
+                     for name in driver_command_names(info.driver_config)}]
+        areas, resets = [_areas(info, applied, idx)], []
     try:
-        out = loop.replay(n_steps, [commands], applied[:, idx["reset_flag"]] != 0,
-                          [_areas(info, applied, idx)])[0]
+        per_muscle = loop.replay(n_steps, commands, reset, areas, resets)
     except ModelInputError as exc:
         k = exc.args[1]
         where = ("applied records from" if loop.state_kind == "half_sarcomere"
                  else "applied record at")
         raise ReplayError(f"{where} {t_ns[k]} ns: {exc.args[0]}") from None
-    outputs = {k: out[k] for k in loop.output_keys if k in info.output_topics}
+    out = per_muscle[0]
+    outputs = {}
+    for m, o in zip(loop.muscles, per_muscle):
+        for k in m.output_keys:
+            key = f"{m.name}/{k}" if m.name else k
+            if key in info.output_topics:
+                outputs[key] = o[k]
     return ReplayResult(
         t_ns=t_ns, applied=applied, fields=info.applied_fields, force=out["force"],
         force_stress=out["force_stress"], force_active=out["force_active"],
@@ -391,7 +468,7 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
     times differ beyond a truncated tail).
     """
     devs, note = [], ""
-    for key in (k for k in OUTPUT_TYPES if k in info.output_topics):
+    for key in info.output_keys:
         topic = info.output_topics[key]
         msgs = rec.messages[topic]
         n = min(len(msgs), result.n_ticks)
@@ -406,7 +483,7 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
             raise ReplayError(f"{topic!r} message {k} is logged at {times[k]} ns, its tick "
                               f"at {result.t_ns[k]} ns")
         sim = result.outputs[key][:n]
-        if key == "slack":
+        if _base_key(key, info.muscles) == "slack":
             got = np.fromiter((bool(m[1]) for m in msgs[:n]), dtype=bool, count=n)
             diff = sim != got
             devs.append(Deviation(key, n, float(np.count_nonzero(diff)),
@@ -464,6 +541,12 @@ def write_csv(path: str | os.PathLike[str], result: ReplayResult) -> None:
         if key in result.outputs:
             names.append(name)
             cols.append(result.outputs[key])
+    for key, values in result.outputs.items():  # several muscles: <muscle>.<output>
+        if key not in CSV_EXTRA_OUTPUTS and key not in ("force", "bound_fraction", "slack",
+                                                        "hs_length"):
+            names.append(key.replace("/", ".", 1))
+            cols.append(values.astype(np.int64).astype(object) if values.dtype == bool
+                        else values)
     try:
         with open(path, "w", encoding="utf-8") as fp:
             fp.write(",".join(names) + "\n")
@@ -483,8 +566,9 @@ def write_mcap(path: str | os.PathLike[str], rec: Recording, info: RunInfo,
     meta["replay_backend"] = result.backend
     applied = info.applied_topic
     topics = {name: FLOAT64 for name in info.command_topics.values()}
-    out_keys = tuple(k for k in OUTPUT_TYPES if k in info.output_topics)
-    topics.update({info.output_topics[k]: OUTPUT_TYPES[k] for k in out_keys})
+    out_keys = info.output_keys
+    topics.update({info.output_topics[k]: OUTPUT_TYPES[_base_key(k, info.muscles)]
+                   for k in out_keys})
     topics[applied] = FLOAT64_MULTI_ARRAY
     qos = {t: rec.channel_metadata.get(t, {}).get("offered_qos_profiles") for t in topics}
     try:
@@ -506,7 +590,8 @@ def write_mcap(path: str | os.PathLike[str], rec: Recording, info: RunInfo,
             if kind == 2:
                 i = v
                 w.write_many(t, tuple(
-                    (info.output_topics[k], bool(result.outputs[k][i]) if k == "slack"
+                    (info.output_topics[k], bool(result.outputs[k][i])
+                     if _base_key(k, info.muscles) == "slack"
                      else float(result.outputs[k][i])) for k in out_keys))
             else:
                 w.write(topic, t, v)
@@ -543,7 +628,8 @@ def format_deviations(devs: Sequence[Deviation]) -> list[str]:
     lines = []
     for d in devs:
         state = "bit-identical" if d.mismatches == 0 else f"{d.mismatches} ticks differ"
-        lines.append(f"  {d.output:15s} max |deviation| {d.max_abs:.3g} {units[d.output]} "
+        unit = units.get(d.output, units.get(d.output.split("/", 1)[-1], ""))
+        lines.append(f"  {d.output:15s} max |deviation| {d.max_abs:.3g} {unit} "
                      f"over {d.compared} ticks: {state}")
     return lines
 

@@ -239,9 +239,16 @@ class MuscleNode(Node):
         #: per muscle: output key -> (publisher, message), in the muscle's output order
         self._muscle_pubs: list[dict[str, tuple[Any, Any]]] = []
         self._warn_cmd: dict[tuple[int, str], ThrottledReporter] = {}
+        per_muscle = single or bool(v["per_muscle_topics"])
         for i, m in enumerate(loop.muscles):
             prefix = f"{m.name}/" if m.name else ""
             pubs = {}
+            if m.name:
+                self.create_service(Trigger, f"~/{m.name}/reset",
+                                    self._locked(self._reset_one_callback(m.name)))
+            if not per_muscle:
+                self._muscle_pubs.append(pubs)
+                continue
             for key in m.output_keys:
                 typ = Bool if key == "slack" else Float64
                 pubs[key] = (self.create_publisher(typ, prefix + key, qos,
@@ -252,12 +259,11 @@ class MuscleNode(Node):
                 self.subscribe_command(Float64, prefix + topic,
                                        self._command_callback(i, topic), cmd_qos,
                                        cmd_overrides)
-            if m.name:
-                self.create_service(Trigger, f"~/{m.name}/reset",
-                                    self._locked(self._reset_one_callback(m.name)))
         self._pubs = self._muscle_pubs[0]
-        self._pub_force = self._pubs["force"][0]
         self._pub_keys = loop.output_keys
+        #: the recorders' output keys of every muscle, in publishing order
+        self._record_keys = tuple(f"{m.name}/{k}" if m.name else k
+                                  for m in loop.muscles for k in m.output_keys)
         self._pub_lists = tuple(tuple(p.values()) for p in self._muscle_pubs)
         self._state_out = MuscleStateOutputs(
             self, loop, [m.name or self.get_name() for m in loop.muscles], qos,
@@ -287,7 +293,7 @@ class MuscleNode(Node):
 
         self._recording = RecordingControl(
             self, loop, initial_activation=float(v["initial_activation"]), qos=qos,
-            outputs={key: pub.topic_name for key, (pub, _msg) in self._pubs.items()},
+            outputs={key: self.resolve_topic_name(key) for key in self._record_keys},
             locked=self._locked)
         if v["record_path"]:
             try:
@@ -466,7 +472,7 @@ class MuscleNode(Node):
                     pub.publish(msg)
         self._state_out.publish(values)
         if self._recorders:
-            out = dict(zip(self._pub_keys, values[0]))
+            out = dict(zip(self._record_keys, (v for mv in values for v in mv)))
             for rec in self._recorders:
                 rec.on_outputs(now_ns, out)
 

@@ -59,6 +59,11 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
         'values, and has its topics under <name>/',
         constraints='distinct names, each a valid ROS name token'),
     ParameterSpec(
+        'per_muscle_topics', True,
+        'with muscles: also the std_msgs topics of each muscle under its name (commands and '
+        'outputs); false = only the set topics (muscle_states, muscle_activity, the array '
+        'and stamped commands), far fewer DDS entities for hundreds of muscles'),
+    ParameterSpec(
         'dt_s', 0.001,
         'model time step, s; each tick runs floor(clock elapsed / dt) - steps done so far',
         range=(1e-06, 0.1)),
@@ -228,7 +233,7 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
 #: The parameters that each muscle of ``muscles`` takes as ``<name>.<parameter>``
 #: (read-only; default: the node-level value). The others are the node's.
 PER_MUSCLE = tuple(n for n in MUSCLE_PARAMETERS if n not in (
-    "muscles", "dt_s", "publish_rate_hz", "qos_depth", "qos_reliability",
+    "muscles", "per_muscle_topics", "dt_s", "publish_rate_hz", "qos_depth", "qos_reliability",
     "qos_command_reliability",
     "max_catchup_steps", "record_path", "executor", "tick_source"))
 

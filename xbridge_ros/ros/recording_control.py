@@ -56,14 +56,22 @@ class RecordingControl:
         """
         node, loop = self._node, self._loop
         target = self.target(path)
-        sub_names = {s.topic_name for s in node.subscriptions}
+        # channels by the resolved names of the muscles' topics (with per_muscle_topics
+        # false, array commands are recorded per muscle under these names too)
         commands = {}
-        for short in loop.commands.topics:
-            name = node.resolve_topic_name(short)
-            if name not in sub_names:  # pragma: no cover - the subscriptions exist
-                raise RecordingError(f"no subscription {name!r} to record")
-            commands[short] = name
+        for m in loop.muscles:
+            for short in m.commands.topics:
+                key = f"{m.name}/{short}" if m.name else short
+                commands[key] = node.resolve_topic_name(key)
         applied = node.resolve_topic_name("~/applied")
+        muscles, channels = [], []
+        if len(loop.muscles) > 1:
+            for m in loop.muscles:
+                names = tuple(m.commands.snapshot())
+                act = m.commands.values.get("activation", 0.0)
+                muscles.append({"name": m.name, "driver_config": m.config.to_dict(),
+                                "commands": list(names), "initial_activation": act})
+                channels.append((m.name, names, lambda m=m: m.area_m2))
         cfg = loop.config
         meta = run_metadata(
             package_version=__version__, params_json=cfg.params().to_json(),
@@ -75,12 +83,12 @@ class RecordingControl:
             command_topics=commands, output_topics=self._outputs,
             model_state=loop.get_state(), steps_since_reset=loop.steps_since_reset,
             started_clock_ns=node.get_clock().now().nanoseconds,
-            driver_config=cfg.to_dict(), state_kind=loop.state_kind)
+            driver_config=cfg.to_dict(), state_kind=loop.state_kind, muscles=muscles)
         log = node.get_logger()
         rec = McapRecorder(target, meta, command_topics=commands, output_topics=self._outputs,
                            applied_topic=applied, area_m2=lambda: loop.area_m2,
                            qos=self._qos, resolve=node.resolve_topic_name,
-                           on_error=log.error)
+                           on_error=log.error, muscles=channels)
         self.recorder = rec
         node.add_recorder(rec)
         # writes only happen on ticks and commands; flush also while the clock stands still
