@@ -16,6 +16,8 @@
     qos_depth: 10               # KEEP_LAST depth of all topics (read-only)
     qos_reliability: reliable   # reliable | best_effort (read-only)
     qos_command_reliability: reliable  # of the command subscriptions; best-effort publishers get a twin (read-only)
+    timed_command_interpolation: hold  # muscle_commands (stamped): hold | linear (read-only)
+    timed_command_max_lead_s: 60.0     # latest accepted stamp ahead of the model, s (read-only)
     max_catchup_steps: 1000     # most steps one tick may run; beyond: skipped and warned
     length_cmd_min_nm: 500.0    # accepted length command range, nm
     length_cmd_max_nm: 2500.0

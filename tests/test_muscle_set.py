@@ -177,3 +177,51 @@ def test_a_recorded_muscle_set_replays_bit_identically(ros_context, spinner, tmp
     assert xbridge(["replay", str(run), "--verify", "--out", str(tmp_path / "o.csv")]) == 0
     header = (tmp_path / "o.csv").read_text().splitlines()[0]
     assert "c.spindle/ia_rate" in header and "b.force" in header
+
+
+@pytest.mark.ros
+def test_stamped_commands_apply_at_their_stamp_and_replay(ros_context, spinner,
+                                                          tmp_path) -> None:
+    """muscle_commands (JointState) are applied by the step whose time reaches the stamp
+    (not at arrival), bad messages are rejected whole, and the run replays exactly."""
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    from xbridge_ros.replay import replay_file, verify
+    from xbridge_ros.ros.muscle_io import stamp
+    from xbridge_ros.ros.muscle_node import MuscleNode
+
+    run = tmp_path / "stamped.mcap"
+    params = {"use_sim_time": True, "dt_s": DT, "publish_rate_hz": 1.0 / DT,
+              "record_path": str(run), "timed_command_max_lead_s": 5.0}
+    node = MuscleNode(context=ros_context, namespace="/st", parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()])
+    probe = SimTimeProbe(ros_context, "/st", (), ("force", "hs_length"), name="st_probe")
+    pub = probe.node.create_publisher(JointState, "/st/muscle_commands", 10)
+    t = probe.start(spinner, node, 10 * 10**9, pause_s=0.03)
+    end = time.monotonic() + 5
+    while pub.get_subscription_count() == 0 and time.monotonic() < end:
+        time.sleep(0.02)
+
+    def send(t_ns, **values) -> None:
+        msg = JointState(name=list(values), position=[float(v) for v in values.values()])
+        msg.header.stamp = stamp(t_ns)
+        pub.publish(msg)
+
+    send(t + 2 * 10**6, activation=1.0)
+    send(t + 12 * 10**6 + 500_000, length_cmd=1180.0)  # mid-tick: steps from 13 ms
+    send(t + 3 * 10**6, activations=1.0)  # unknown name: rejected whole
+    send(t + 60 * 10**9, length_cmd=1100.0)  # far future: rejected
+    time.sleep(0.2)
+    assert node.rejected_commands == 2
+    lengths = []
+    for k in range(1, 9):
+        lengths.append(probe.tick(t + k * 4 * 10**6)["hs_length"])  # 4 steps per tick
+    assert lengths[:3] == [1160.0] * 3 and lengths[3:] == [1180.0] * 5
+    node.close()
+    spinner.executor.remove_node(node)
+    node.destroy_node()
+    rec, info, result = replay_file(run, verify_outputs=True)
+    assert not result.published.all() and result.published.sum() == 8
+    devs, _ = verify(rec, info, result)
+    assert all(d.mismatches == 0 and d.compared == 8 for d in devs), devs

@@ -165,7 +165,8 @@ def test_mtu_with_spindle_matches_the_driver_balances_forces_and_replays(
     assert got[i_stretch - 1]["hs_length"] > got[i_rest - 1]["hs_length"] + 1.0
     # only the mode's topics exist (per-muscle commands, and their array forms)
     ns = "/mtu/"
-    assert subs == {ns + k for k in cmds_t} | {ns + "activations", ns + "mtu_length_cmds"}
+    assert subs == {ns + k for k in cmds_t} | {ns + "activations", ns + "mtu_length_cmds",
+                                               ns + "muscle_commands"}
     assert {ns + k for k in outs} <= pubs
     assert not pubs & {ns + k for k in ("length_cmd", "force_cmd", "calcium", "activation")}
     # record -> replay, bit-identical, every output including the spindle's
@@ -233,7 +234,7 @@ def test_force_mode_with_calcium_shortens_under_load_and_replays(
     v_load = (L[i_release - 1] - L[i_load]) / ((i_release - 1 - i_load) * TICK_MS * DT)
     v_free = (L[i_release + 1] - L[i_release]) / (TICK_MS * DT)
     assert v_load < 0 and v_free < v_load  # faster shortening at zero load
-    assert subs == {"/iso/calcium", "/iso/force_cmd", "/iso/force_cmds"}
+    assert subs == {"/iso/calcium", "/iso/force_cmd", "/iso/force_cmds", "/iso/muscle_commands"}
     assert not pubs & {"/iso/fiber_length", "/iso/spindle/ia_rate", "/iso/tendon_length"}
     replay_ok(run, capsys, len(outs))
 

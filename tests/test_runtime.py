@@ -254,3 +254,55 @@ def test_a_set_of_muscles_steps_each_like_its_own_loop_and_replays_exactly() -> 
             assert np.array_equal(out[i][key], got), (m.name, key)
     with pytest.raises(ValueError, match="given twice"):
         MuscleLoop([_muscle("a"), _muscle("a")], 0.001)
+
+
+@pytest.mark.parametrize("interpolation", ["hold", "linear"])
+def test_stamped_commands_apply_at_their_step_and_replay_exactly(interpolation) -> None:
+    """A stamped length command takes effect at the step whose time reaches its stamp,
+    whatever tick it arrives in; ticks split into runs of equal commands, recorded so that
+    the replay of the records is bit-identical."""
+    from xbridge_ros.runtime.timed import TimedCommands
+
+    def run(arrival_lead_ticks: int):
+        loop = _length_loop()
+        loop.timed = TimedCommands(interpolation)
+        loop.commands.set("activation", 1.0)
+        t0 = 10**9
+        loop.tick(lambda: t0)
+        # samples: 1160 nm at 20 ms, 1180 nm at 30.5 ms (mid-tick), 1170 nm at 50 ms
+        samples = [(t0 + 20 * MS, 1160.0), (t0 + 30 * MS + MS // 2, 1180.0),
+                   (t0 + 50 * MS, 1170.0)]
+        values, records, used = [], [], []
+        for k in range(1, 80):
+            t = t0 + k * 5 * MS  # 5 steps per tick
+            for ts, v in samples:  # each sample arrives some ticks ahead of its stamp
+                arrive = ts - 5 * MS * arrival_lead_ticks
+                if t - 5 * MS < arrive <= t:
+                    loop.timed.add(0, "length_cmd_nm", ts, v)
+            res = loop.tick(lambda t=t: t, record=True)
+            values.append(res.values[0])
+            records += res.records
+            used.append(loop.commands.values["length_cmd_nm"])
+        return loop, values, records, used
+
+    loop, values, records, used = run(2)
+    _, values_late, _, _ = run(1)
+    assert values == values_late  # arrival time does not matter, only the stamp
+    split = [r for r in records if not r.published]
+    assert split, "the mid-tick stamp splits its tick"
+    if interpolation == "hold":
+        assert used[-1] == 1170.0 and 1180.0 in used
+        # the step ending at 30.5 ms is not on the 1 ms grid: 1180 applies from the step
+        # ending at 31 ms; the tick 25..30 ms still ends at 1160
+        assert used[5] == 1160.0 and used[6] == 1180.0
+    else:
+        assert used[-1] == 1170.0 and any(1160.0 < u < 1180.0 for u in used)
+    fresh = _length_loop()
+    n = np.array([r.n_steps for r in records])
+    cmd_cols = {name: np.array([r.commands[name] for r in records])
+                for name in records[0].commands}
+    out = fresh.replay(n, [cmd_cols], np.array([r.reset_flag == 1 for r in records]),
+                       [np.zeros(len(records))])[0]
+    pub = np.array([r.published for r in records])
+    for i, key in enumerate(fresh.output_keys):
+        assert np.array_equal(out[key][pub], np.array([v[i] for v in values])), key

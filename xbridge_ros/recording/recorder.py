@@ -26,10 +26,12 @@ Channels (log time = node clock, ns: wall time, or ``/clock`` under ``use_sim_ti
   command) used by all of these steps, ``reset_flag`` (1: the model was reset just before
   these steps), ``cross_section_area_m2`` (m^2, the area the published force was scaled
   with; 0 = stress), then ``calcium_M`` (mol/L), ``mtu_length_m`` (m), ``force_cmd``
-  (N, or N m^-2 when the area is 0), ``gamma_dynamic``, ``gamma_static`` (fractions).
-  A command the mode does not have is NaN. New fields are only ever appended; readers look
-  fields up by name (recordings of the first version, with the first six fields only,
-  replay as length mode).
+  (N, or N m^-2 when the area is 0), ``gamma_dynamic``, ``gamma_static`` (fractions),
+  ``published`` (1: the tick's outputs follow this record; 0: an earlier run of steps of
+  a tick split by stamped commands, whose outputs were not published; recordings without
+  the field publish after every record). A command the mode does not have is NaN. New
+  fields are only ever appended; readers look fields up by name (recordings of the first
+  version, with the first six fields only, replay as length mode).
 
 Metadata record ``xbridge`` (:data:`METADATA_NAME`; all values strings, JSON where
 structured): see :func:`run_metadata`. It is written and flushed when the file is opened.
@@ -63,7 +65,7 @@ FORMAT = "xbridge_ros.recording/1"
 #: Fields of one applied record (Float64MultiArray ``data``), in order. Append only.
 APPLIED_FIELDS = ("first_step", "n_steps", "f_act", "cmd_length_nm", "reset_flag",
                   "cross_section_area_m2", "calcium_M", "mtu_length_m", "force_cmd",
-                  "gamma_dynamic", "gamma_static")
+                  "gamma_dynamic", "gamma_static", "published")
 #: The applied fields of the first format version (length mode only).
 APPLIED_FIELDS_V1 = APPLIED_FIELDS[:6]
 #: MuscleDriver command name -> applied field.
@@ -101,7 +103,7 @@ def applied_row(record: Any, area_m2: float) -> tuple[float, ...]:
             float(record.cmd_length_nm), float(record.reset_flag), float(area_m2),
             float(cmds.get("calcium_M", nan)), float(cmds.get("mtu_length_m", nan)),
             float(cmds.get("force_cmd", nan)), float(cmds.get("gamma_dynamic", nan)),
-            float(cmds.get("gamma_static", nan)))
+            float(cmds.get("gamma_static", nan)), 1.0 if record.published else 0.0)
 
 
 def _base_key(key: str) -> str:

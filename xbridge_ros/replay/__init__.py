@@ -137,6 +137,9 @@ class ReplayResult:
     """The backend used."""
     steps: int
     """Model steps run."""
+    published: np.ndarray
+    """Per applied record, whether the tick's outputs were published after it (all, but
+    for the earlier runs of steps of a tick split by stamped commands)."""
     outputs: dict[str, np.ndarray]
     """Published outputs per tick, keyed by output key (``force``, ``bound_fraction``,
     ``slack``, ``hs_length``, and the mode's ``fiber_length``, ``tendon_length`` (m),
@@ -444,7 +447,9 @@ def resimulate(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
         force_stress=out["force_stress"], force_active=out["force_active"],
         force_passive=out["force_passive"], bound_fraction=out["bound_fraction"],
         f_overlap=out["f_overlap"], slack=out["slack"], hs_length=out["hs_length"],
-        backend=loop.backend, steps=int(n_steps.sum()), outputs=outputs)
+        backend=loop.backend, steps=int(n_steps.sum()), outputs=outputs,
+        published=(applied[:, idx["published"]] != 0 if "published" in idx
+                   else np.ones(len(applied), dtype=bool)))
 
 
 @dataclass
@@ -468,21 +473,24 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
     times differ beyond a truncated tail).
     """
     devs, note = [], ""
+    pub = result.published
+    t_pub = result.t_ns[pub]
+    n_ticks = len(t_pub)
     for key in info.output_keys:
         topic = info.output_topics[key]
         msgs = rec.messages[topic]
-        n = min(len(msgs), result.n_ticks)
-        if len(msgs) != result.n_ticks:
-            if not rec.truncated or abs(len(msgs) - result.n_ticks) > 1:
+        n = min(len(msgs), n_ticks)
+        if len(msgs) != n_ticks:
+            if not rec.truncated or abs(len(msgs) - n_ticks) > 1:
                 raise ReplayError(f"{topic!r} has {len(msgs)} messages for "
-                                  f"{result.n_ticks} applied ticks")
+                                  f"{n_ticks} applied ticks")
             note = f"truncated recording: compared the {n} ticks with all outputs"
         times = np.fromiter((m[0] for m in msgs[:n]), dtype=np.int64, count=n)
-        if not np.array_equal(times, result.t_ns[:n]):
-            k = int(np.argmax(times != result.t_ns[:n]))
+        if not np.array_equal(times, t_pub[:n]):
+            k = int(np.argmax(times != t_pub[:n]))
             raise ReplayError(f"{topic!r} message {k} is logged at {times[k]} ns, its tick "
-                              f"at {result.t_ns[k]} ns")
-        sim = result.outputs[key][:n]
+                              f"at {t_pub[k]} ns")
+        sim = result.outputs[key][pub][:n]
         if _base_key(key, info.muscles) == "slack":
             got = np.fromiter((bool(m[1]) for m in msgs[:n]), dtype=bool, count=n)
             diff = sim != got
@@ -584,7 +592,8 @@ def write_mcap(path: str | os.PathLike[str], rec: Recording, info: RunInfo,
         for i in range(result.n_ticks):
             t = int(result.t_ns[i])
             events.append((t, 1, applied, tuple(result.applied[i])))
-            events.append((t, 2, "", i))
+            if result.published[i]:
+                events.append((t, 2, "", i))
         events.sort(key=lambda e: (e[0], e[1]))
         for t, kind, topic, v in events:
             if kind == 2:

@@ -182,3 +182,85 @@ class ArrayCommands:
         for i, value in enumerate(data):
             self._node.hold_command(i, key, float(value))
         return True
+
+
+class StampedCommands:
+    """``muscle_commands`` (sensor_msgs/JointState): commands applied at their stamp.
+
+    ``name`` entries are ``<muscle>/<command>`` (a node without ``muscles``: just
+    ``<command>``), with ``<command>`` one of the muscle's command topics (``activation``,
+    ``length_cmd``, ``mtu_length_cmd``, ``force_cmd``, ``calcium``, ``gamma_dynamic``,
+    ``gamma_static``); the value is in ``position``, in that topic's unit;
+    ``header.stamp`` is the node-clock time the value is for. The step whose time reaches
+    the stamp uses it (:mod:`xbridge_ros.runtime.timed`: ``hold``, or ``linear`` between
+    stamped samples). A message with an unknown name, a value a muscle refuses, fewer
+    positions than names, or a stamp more than ``max_lead_s`` ahead of the model is
+    rejected whole with a throttled warning; a stamp already passed applies at the next
+    step (throttled warning: the sender's clock or lead is off).
+
+    Args:
+        node: the MuscleNode (``hold_command`` records the values as received commands).
+        loop: its muscle loop (its ``timed`` queue gets the samples).
+        qos: the command QoS.
+        max_lead_s: the most a stamp may lie ahead of the model time, s.
+        overrides: rclpy QoSOverridingOptions (or None).
+    """
+
+    def __init__(self, node: Any, loop: MuscleLoop, qos: Any, max_lead_s: float,
+                 overrides: Any = None) -> None:
+        self._node = node
+        self._loop = loop
+        self._max_lead_ns = int(max_lead_s * 1e9)
+        self.rejected_total = 0
+        self.late_total = 0
+        log = node.get_logger()
+        self._warn = ThrottledReporter(WARN_INTERVAL_S, log.warning)
+        self._warn_late = ThrottledReporter(WARN_INTERVAL_S, log.warning)
+        #: entry name -> (muscle index, command topic, driver command name)
+        self._names: dict[str, tuple[int, str, str]] = {}
+        for i, m in enumerate(loop.muscles):
+            for topic in m.commands.topics:
+                key = f"{m.name}/{topic}" if m.name else topic
+                self._names[key] = (i, topic, m.commands.spec(topic).name)
+        node.subscribe_command(JointState, "muscle_commands", self._on_msg, qos, overrides)
+
+    def _reject(self, why: str) -> None:
+        self.rejected_total += 1
+        self._warn.report(f"rejected muscle_commands message: {why}; nothing applied "
+                          f"({self.rejected_total} rejected so far)")
+
+    def _on_msg(self, msg: JointState) -> None:
+        t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if len(msg.position) < len(msg.name):
+            self._reject(f"{len(msg.name)} names but {len(msg.position)} positions")
+            return
+        entries = []
+        for name, value in zip(msg.name, msg.position):
+            target = self._names.get(name)
+            if target is None:
+                self._reject(f"unknown command {name!r} (known: "
+                             f"{', '.join(sorted(self._names))})")
+                return
+            i, topic, _driver_name = target
+            try:
+                self._loop.muscles[i].commands.check(topic, value)
+            except CommandRejected as exc:
+                m = self._loop.muscles[i]
+                self._reject(f"{'muscle ' + m.name + ': ' if m.name else ''}{exc}")
+                return
+            entries.append((target, float(value)))
+        model_ns = self._loop.scheduler.model_time_ns
+        if model_ns is not None and t_ns > model_ns + self._max_lead_ns:
+            self._reject(f"stamp {t_ns} ns is {(t_ns - model_ns) / 1e9:.3g} s ahead of the "
+                         f"model (more than timed_command_max_lead_s)")
+            return
+        if model_ns is not None and t_ns <= model_ns:
+            self.late_total += 1
+            self._warn_late.report(
+                f"muscle_commands stamped {(model_ns - t_ns) / 1e6:.3g} ms before the model "
+                f"time: applied at the next step ({self.late_total} late so far; is the "
+                f"sender's lead too short, or its clock another?)")
+        timed = self._loop.timed
+        for (i, topic, driver_name), value in entries:
+            self._node.record_command(i, topic, value)
+            timed.add(i, driver_name, t_ns, value)

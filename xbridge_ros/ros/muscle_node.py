@@ -69,7 +69,8 @@ from ..runtime.muscle_config import MuscleConfigError, build_loop, check_muscle_
 from ..runtime.scheduler import TickRecord
 from ..runtime.throttle import ThrottledReporter
 from ..runtime.ticker import WallTicker
-from .muscle_io import ArrayCommands, MuscleStateOutputs
+from ..runtime.timed import TimedCommands
+from .muscle_io import ArrayCommands, MuscleStateOutputs, StampedCommands
 from .muscle_parameters import (
     EXECUTORS,
     MUSCLE_PARAMETERS,
@@ -88,6 +89,9 @@ _RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE,
                 "best_effort": ReliabilityPolicy.BEST_EFFORT}
 #: Tick statistics kept for the shutdown summary (most recent ticks).
 _STATS_LEN = 200_000
+#: With several muscles, the per-muscle topics' subscribers are counted every this many
+#: ticks (a subscriber that appears gets messages from the next count on).
+SUBSCRIBER_RECOUNT_TICKS = 20
 #: The node's parameter table (:mod:`xbridge_ros.ros.muscle_parameters`).
 PARAMETERS = MUSCLE_PARAMETERS
 
@@ -265,11 +269,25 @@ class MuscleNode(Node):
         self._record_keys = tuple(f"{m.name}/{k}" if m.name else k
                                   for m in loop.muscles for k in m.output_keys)
         self._pub_lists = tuple(tuple(p.values()) for p in self._muscle_pubs)
+        #: commands received while recording, not yet handed to the recorders:
+        #: (node clock ns, muscle index, topic, value, accepted, reason)
+        self._command_log: list[tuple] = []
+        #: per muscle: command topic -> the recorders' key (``<muscle>/<topic>``)
+        self._command_keys = tuple({c: f"{m.name}/{c}" if m.name else c
+                                    for c in m.commands.topics} for m in loop.muscles)
+        self._recount, self._subscribed = 0, []
         self._state_out = MuscleStateOutputs(
             self, loop, [m.name or self.get_name() for m in loop.muscles], qos,
             QoSOverridingOptions.with_default_policies())
         self._array_cmds = ArrayCommands(self, loop, cmd_qos,
                                          QoSOverridingOptions.with_default_policies())
+        try:
+            loop.timed = TimedCommands(v["timed_command_interpolation"])
+        except ValueError as exc:
+            raise NodeStartupError(f"parameter timed_command_interpolation: {exc}") from None
+        self._stamped_cmds = StampedCommands(self, loop, cmd_qos,
+                                             float(v["timed_command_max_lead_s"]),
+                                             QoSOverridingOptions.with_default_policies())
         self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
         self._clock = self.get_clock()
         if self.tick_source == "thread":
@@ -334,16 +352,37 @@ class MuscleNode(Node):
         if not self._recorders:
             self._hold(i, topic, value)
             return
-        # while recording, store and record under the lock together, so that no tick
-        # runs between them: the command log stays in cause-and-effect order with the
-        # tick records (a tick that used a command is logged after it)
+        # while recording, store and log under the lock together, so that no tick runs
+        # between them: the command log stays in cause-and-effect order with the tick
+        # records (a tick that used a command is logged after it). Only the store and an
+        # append happen here; the tick (or the flush timer) hands the log to the
+        # recorders, so that a command flood does not take the lock (and the interpreter)
+        # from the tick thread for an encode and a write per message.
         with self._lock:
             ok, reason = self._hold(i, topic, value)
-            t_ns = self._clock.now().nanoseconds
-            name = self._loop.muscles[i].name
-            key = f"{name}/{topic}" if name else topic
-            for r in self._recorders:
-                r.on_command(t_ns, key, float(value), ok, reason)
+            self._command_log.append((self._now_ns(), i, topic, float(value), ok, reason))
+
+    def record_command(self, i: int, topic: str, value: float) -> None:
+        """Log an accepted command of muscle ``i`` to the recorders without holding it (a
+        stamped command: the loop applies it at its stamp)."""
+        if not self._recorders:
+            return
+        with self._lock:
+            self._command_log.append((self._now_ns(), i, topic, float(value), True, ""))
+
+    def flush_command_log(self) -> None:
+        """Hand the commands logged since the last tick to the recorders (under the lock;
+        every tick does it before its own records, and so do the flush timer and close)."""
+        log = self._command_log
+        if not log:
+            return
+        with self._lock:
+            entries, self._command_log = log, []
+            names = self._command_keys
+            for t_ns, i, topic, value, ok, reason in entries:
+                key = names[i][topic]
+                for r in self._recorders:
+                    r.on_command(t_ns, key, value, ok, reason)
 
     def _hold(self, i: int, topic: str, value: float) -> tuple[bool, str]:
         """Validate and hold one command of muscle ``i``; (accepted, reason if rejected)."""
@@ -434,8 +473,10 @@ class MuscleNode(Node):
         if not res.steps:
             return
         if recorders:
-            for r in recorders:
-                r.on_tick_applied(res.record)
+            self.flush_command_log()
+            for rec in res.records:
+                for r in recorders:
+                    r.on_tick_applied(rec)
         self._publish(res.now_ns, res.values)
         self.last_outputs = res.values
         self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
@@ -463,13 +504,26 @@ class MuscleNode(Node):
 
     def _publish(self, now_ns: int, values: Sequence[Sequence[Any]]) -> None:
         """Publish one tick's outputs: per muscle, values in its output topics' order."""
-        for pubs, muscle_values in zip(self._pub_lists, values):
-            for (pub, msg), value in zip(pubs, muscle_values):
+        if len(values) == 1:
+            for (pub, msg), value in zip(self._pub_lists[0], values[0]):
                 # a topic nobody subscribes to (yet) costs only the count (about a third
                 # of an unmatched publish); DDS would deliver the message to no one anyway
                 if pub.get_subscription_count():
                     msg.data = value
                     pub.publish(msg)
+        else:
+            # several muscles: the per-muscle topics that have subscribers, counted again
+            # every SUBSCRIBER_RECOUNT_TICKS ticks (a count per topic per tick would cost
+            # more than the model for hundreds of muscles)
+            self._recount -= 1
+            if self._recount <= 0:
+                self._recount = SUBSCRIBER_RECOUNT_TICKS
+                self._subscribed = [
+                    (i, j, pub, msg) for i, pubs in enumerate(self._pub_lists)
+                    for j, (pub, msg) in enumerate(pubs) if pub.get_subscription_count()]
+            for i, j, pub, msg in self._subscribed:
+                msg.data = values[i][j]
+                pub.publish(msg)
         self._state_out.publish(values)
         if self._recorders:
             out = dict(zip(self._record_keys, (v for mv in values for v in mv)))
@@ -629,7 +683,7 @@ class MuscleNode(Node):
     def rejected_commands(self) -> int:
         """Command messages rejected since start (every muscle, and whole arrays)."""
         return (sum(m.commands.rejected_total for m in self._loop.muscles)
-                + self._array_cmds.rejected_total)
+                + self._array_cmds.rejected_total + self._stamped_cmds.rejected_total)
 
     @property
     def held_command(self) -> dict[str, float]:
@@ -717,6 +771,8 @@ class MuscleNode(Node):
             self._timer.cancel()
         locked = self._lock.acquire(timeout=CLOSE_TIMEOUT_S)
         try:
+            if locked:
+                self.flush_command_log()
             for r in self._recorders:
                 try:
                     r.close()

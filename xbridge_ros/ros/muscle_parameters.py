@@ -112,6 +112,15 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
         'deliver best-effort)',
         constraints='reliable | best_effort'),
     ParameterSpec(
+        'timed_command_interpolation', 'hold',
+        'stamped commands (muscle_commands): hold = each step uses the latest sample '
+        'stamped at or before its time; linear = the straight line between the samples '
+        'before and after it', constraints='hold | linear'),
+    ParameterSpec(
+        'timed_command_max_lead_s', 60.0,
+        'the most a muscle_commands stamp may lie ahead of the model time, s; later '
+        'stamps are rejected', range=(0.0, 3600.0)),
+    ParameterSpec(
         'max_catchup_steps', 1000,
         'the most model steps one tick may run; steps due beyond it are skipped, counted and '
         'warned about; may change at runtime',
@@ -234,7 +243,7 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
 #: (read-only; default: the node-level value). The others are the node's.
 PER_MUSCLE = tuple(n for n in MUSCLE_PARAMETERS if n not in (
     "muscles", "per_muscle_topics", "dt_s", "publish_rate_hz", "qos_depth", "qos_reliability",
-    "qos_command_reliability",
+    "qos_command_reliability", "timed_command_interpolation", "timed_command_max_lead_s",
     "max_catchup_steps", "record_path", "executor", "tick_source"))
 
 

@@ -92,8 +92,12 @@ class RecordingControl:
         self.recorder = rec
         node.add_recorder(rec)
         # writes only happen on ticks and commands; flush also while the clock stands still
+        def flush() -> None:
+            node.flush_command_log()
+            rec.maybe_flush()
+
         self._flush_timer = node.create_timer(
-            0.25, self._locked(rec.maybe_flush), clock=Clock(clock_type=ClockType.STEADY_TIME))
+            0.25, self._locked(flush), clock=Clock(clock_type=ClockType.STEADY_TIME))
         log.info(f"recording to {rec.path}")
         return rec
 
@@ -130,6 +134,7 @@ class RecordingControl:
         rec = self.recorder
         if rec is None:
             return None
+        self._node.flush_command_log()
         self.recorder = None
         if self._flush_timer is not None:
             self._node.destroy_timer(self._flush_timer)

@@ -96,6 +96,13 @@ class CommandSet:
         self.values[self._specs[topic].name] = v
         return v
 
+    def hold(self, name: str, value: float) -> None:
+        """Hold an already checked value by driver command name (e.g. the value a stamped
+        command reached); KeyError for a name the set does not have."""
+        if name not in self.values:
+            raise KeyError(f"no command {name!r} (commands: {', '.join(self.values)})")
+        self.values[name] = value
+
     def reset(self) -> None:
         """Back to the initial values."""
         for s in self._specs.values():

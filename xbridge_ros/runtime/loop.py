@@ -38,6 +38,7 @@ from ..core.model import HalfSarcomereBatch, ModelInputError
 from .commands import CommandSet
 from .modes import is_plain_length_mode, mode_topics, published_outputs
 from .scheduler import StepScheduler, TickPlan, TickRecord
+from .timed import TimedCommands
 
 #: Most model steps the replay expands into arrays at once (bounds its memory).
 REPLAY_BLOCK_STEPS = 1_000_000
@@ -60,7 +61,10 @@ class TickResult(NamedTuple):
         residual_N: the solver residual of the last step, N (NaN where there is none).
         error: why the model refused a step ("" if it did not; commands are validated
             on arrival, so this is defensive).
-        record: the :class:`TickRecord` (built only when asked for and steps ran).
+        record: the last :class:`TickRecord` of the tick (built only when asked for and
+            steps ran).
+        records: every TickRecord of the tick: one, or with stamped commands one per run
+            of steps with equal commands (only the last has ``published`` true).
     """
 
     now_ns: int
@@ -71,6 +75,7 @@ class TickResult(NamedTuple):
     residual_N: float = math.nan
     error: str = ""
     record: TickRecord | None = None
+    records: tuple[TickRecord, ...] = ()
 
 
 @dataclass(eq=False)
@@ -233,50 +238,61 @@ class _SetSteps:
                 initial_length_nm=[m.config.initial_hs_length_nm for m in ms],
                 backend=ms[0].config.backend)
             self._rest = self.batch.get_state()
+        self.refresh_areas()
         self._singles = {i: (_HalfSarcomereSteps if muscles[i].plain else _DriverSteps)(
             [muscles[i]]) for i in self.others}
 
     def run(self, dt: float, n: int, cmds: Sequence[Mapping[str, float]]
             ) -> tuple[Any, int, int, float]:
-        results: list[Any] = [None] * len(self.muscles)
+        """Returns ((the batch's last BatchStepResult or None, {index: single result}),
+        steps, unconverged, residual)."""
         bad, residual = 0, math.nan
+        r = None
         if self.batch is not None:
             fa = np.array([cmds[i]["activation"] for i in self.plain])
             length = np.array([cmds[i]["length_cmd_nm"] for i in self.plain])
             step = self.batch.step
             for _ in range(n):
                 r = step(dt, fa, length)
-            for j, i in enumerate(self.plain):
-                results[i] = r.cell(j)
+        singles = {}
         for i, single in self._singles.items():
             r_i, _, b, res = single.run(dt, n, (cmds[i],))
-            results[i] = r_i
+            singles[i] = r_i
             bad += b
             if not math.isnan(res):
                 residual = res
-        return results, n, bad, residual
+        return (r, singles), n, bad, residual
 
     def last(self) -> Any:
-        results: list[Any] = [None] * len(self.muscles)
-        if self.batch is not None:
-            last = self.batch.last
-            for j, i in enumerate(self.plain):
-                results[i] = last.cell(j)
-        for i, single in self._singles.items():
-            results[i] = single.last()
-        return results
+        return (None if self.batch is None else self.batch.last,
+                {i: s.last() for i, s in self._singles.items()})
 
-    def published(self, results: Sequence[Any]) -> tuple[tuple, ...]:
-        out = []
-        for i, r in enumerate(results):
-            single = self._singles.get(i)
-            if single is None:
-                area = self.muscles[i].area_m2
-                out.append((r.force * area if area > 0 else r.force, r.f_bound, bool(r.slack),
-                            r.hs_length))
-            else:
-                out.append(single.published(r)[0])
+    def published(self, results: Any) -> tuple[tuple, ...]:
+        batch, singles = results
+        out: list[tuple] = [()] * len(self.muscles)
+        if batch is not None:  # the plain muscles from the batch's arrays, as one would
+            area = self._areas
+            force = np.where(area > 0, batch.force * area, batch.force).tolist()
+            for j, row in enumerate(zip(force, batch.f_bound.tolist(), batch.slack.tolist(),
+                                        batch.hs_length.tolist())):
+                out[self.plain[j]] = row
+        for i, r in singles.items():
+            out[i] = self._singles[i].published(r)[0]
         return tuple(out)
+
+    def refresh_areas(self) -> None:
+        """Take the plain muscles' areas again (after a change of ``Muscle.area_m2``)."""
+        self._areas = np.array([self.muscles[i].area_m2 for i in self.plain])
+
+    def per_muscle(self, results: Any) -> list[Any]:
+        """The results as one step result per muscle (StepResult or driver outputs)."""
+        batch, singles = results
+        out: list[Any] = [None] * len(self.muscles)
+        for j, i in enumerate(self.plain):
+            out[i] = batch.cell(j)
+        for i, r in singles.items():
+            out[i] = r
+        return out
 
     def raw_of(self, i: int, r: Any) -> tuple[float, float, float, float]:
         single = self._singles.get(i)
@@ -359,6 +375,8 @@ class MuscleLoop:
         self.steps_since_reset = 0
         self._pending_reset = 1
         self._pending_muscle_resets: set[int] = set()
+        #: Stamped commands waiting for their step (see :mod:`xbridge_ros.runtime.timed`).
+        self.timed = TimedCommands()
 
     @classmethod
     def single(cls, driver: MuscleDriver, commands: CommandSet | None, dt_s: float, *,
@@ -419,42 +437,62 @@ class MuscleLoop:
         cmds = tuple(m.commands.snapshot() for m in self.muscles)
         now_ns = clock_ns()
         plan = self.scheduler.plan(now_ns)
-        if plan.n_steps == 0:
+        n = plan.n_steps
+        if n == 0:
             return TickResult(now_ns, plan, 0)
+        if self.timed.pending:  # stamped commands: runs of steps with equal commands
+            sched, dt = self.scheduler, self.dt_s
+            c = sched.consumed
+            ends = [sched.t0_ns + round((c - n + j) * dt * 1e9) for j in range(1, n + 1)]
+            segments = self.timed.segments(cmds, ends)
+        else:
+            segments = [(n, cmds)]
         first = self.steps_since_reset
         steps = self._steps
         error, r, done, bad, residual = "", None, 0, 0, math.nan
-        try:
-            r, done, bad, residual = steps.run(self.dt_s, plan.n_steps, cmds)
-        except ModelInputError as exc:
-            error = f"model step refused: {exc}"
+        records: list[TickRecord] = []
+        for k, (n_k, cmds_k) in enumerate(segments):
+            try:
+                r, done_k, bad_k, residual = steps.run(self.dt_s, n_k, cmds_k)
+            except ModelInputError as exc:
+                error = f"model step refused: {exc}"
+                break
+            if record:
+                c0 = cmds_k[0]
+                resets = ()
+                if len(cmds_k) > 1:
+                    resets = tuple(int(k == 0 and i in self._pending_muscle_resets)
+                                   for i in range(len(cmds_k)))
+                records.append(TickRecord(
+                    first + done, done_k, c0.get("activation", math.nan),
+                    c0.get("length_cmd_nm", math.nan), self._pending_reset if k == 0 else 0,
+                    now_ns, c0, cmds_k if len(cmds_k) > 1 else (), resets,
+                    k == len(segments) - 1))
+            done += done_k
+            bad += bad_k
+        if len(segments) > 1 or segments[0][1] is not cmds:  # hold what the last step used
+            for m, used in zip(self.muscles, segments[-1][1]):
+                for name, value in used.items():
+                    m.commands.hold(name, value)
         self.ticks += 1
         self.unconverged_steps += bad
-        if done == 0:
+        if done == 0 or error:
             return TickResult(now_ns, plan, 0, (), bad, residual, error)
         self.max_steps_per_tick = max(self.max_steps_per_tick, done)
         if done > 1:
             self.caught_up_ticks += 1
         self.steps_since_reset = first + done
-        rec = None
-        if record:
-            c0 = cmds[0]
-            resets = ()
-            if len(cmds) > 1:
-                resets = tuple(int(i in self._pending_muscle_resets)
-                               for i in range(len(cmds)))
-            rec = TickRecord(first, done, c0.get("activation", math.nan),
-                             c0.get("length_cmd_nm", math.nan), self._pending_reset,
-                             now_ns, c0, cmds if len(cmds) > 1 else (), resets)
         self._pending_reset = 0
         self._pending_muscle_resets.clear()
-        return TickResult(now_ns, plan, done, steps.published(r), bad, residual, error, rec)
+        return TickResult(now_ns, plan, done, steps.published(r), bad, residual, error,
+                          records[-1] if records else None, tuple(records))
 
     def reset(self, now_ns: int | None = None) -> None:
         """Every muscle back to its initial state: model at rest, initial commands; the
         schedule forgotten (re-anchored at ``now_ns`` if given and non-zero, else at the
         next tick)."""
         self._steps.reset()
+        self.timed.clear()
         self.steps_since_reset = 0
         for m in self.muscles:
             m.commands.reset()
@@ -466,6 +504,7 @@ class MuscleLoop:
         go on. Raises KeyError for an unknown name."""
         index = self.index(name)
         self._steps.reset(index)
+        self.timed.clear(index)
         self.muscles[index].commands.reset()
         self._pending_muscle_resets.add(index)
 
@@ -536,6 +575,8 @@ class MuscleLoop:
                     steps.reset(i)
             for i, m in enumerate(self.muscles):
                 m.area_m2 = float(area_m2[i][k])
+            if isinstance(steps, _SetSteps):
+                steps.refresh_areas()
             n = int(n_steps[k])
             if n:
                 cmds = tuple({nm: float(c[nm][k]) for nm in ns}
@@ -546,7 +587,7 @@ class MuscleLoop:
                     raise ModelInputError(str(exc), k) from None
             else:
                 r = steps.last()
-            results = r if isinstance(steps, _SetSteps) else (r,)
+            results = steps.per_muscle(r) if isinstance(steps, _SetSteps) else (r,)
             for i, (values, r_i) in enumerate(zip(steps.published(r), results)):
                 self._store(out[i], self.muscles[i].output_keys, k, values, raw(i, r_i))
         return out

@@ -77,6 +77,8 @@ class TickRecord:
             empty for one muscle.
         muscle_resets: with several muscles, per muscle 1 if it alone was reset just
             before these steps; empty for one muscle.
+        published: True if the outputs of the last of these steps were published (False
+            for the earlier runs of a tick split by stamped commands).
     """
 
     first_step_index: int
@@ -88,6 +90,7 @@ class TickRecord:
     commands: Mapping[str, float] = field(default_factory=dict)
     muscle_commands: tuple[Mapping[str, float], ...] = ()
     muscle_resets: tuple[int, ...] = ()
+    published: bool = True
 
 
 class StepScheduler:
