@@ -82,13 +82,17 @@ def pct(data: list[float], q: float) -> float:
 
 def run(rate: float, window: float, flood: float, exe: str,
         executor: str = "auto", tick_source: str = "auto",
-        subscribe_all: bool = False) -> dict:
+        subscribe_all: bool = False, record: str = "") -> dict:
     """One measurement at tick rate ``rate`` Hz; returns the figures."""
     dt = 1.0 / rate
+    extra = []
+    if record:  # a fresh recording directory per run
+        import tempfile
+        extra = ["-p", f"record_path:={tempfile.mkdtemp(dir=record)}/run"]
     node_proc = subprocess.Popen(
         [exe, "--ros-args", "-p", f"publish_rate_hz:={rate}", "-p", f"dt_s:={dt!r}",
          "-p", "initial_activation:=1.0", "-p", "qos_depth:=100",
-         "-p", f"executor:={executor}", "-p", f"tick_source:={tick_source}"],
+         "-p", f"executor:={executor}", "-p", f"tick_source:={tick_source}", *extra],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -201,6 +205,8 @@ def main() -> int:
                     help="skip the 1 kHz comparison of tick sources and executors")
     ap.add_argument("--flood", type=float, default=0.0,
                     help="also flood length_cmd at this many messages/s")
+    ap.add_argument("--record", default="",
+                    help="record every run (record_path under this directory)")
     a = ap.parse_args()
     exe = shutil.which("muscle_node") or os.path.join(sys.prefix, "bin", "muscle_node")
     os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
@@ -236,7 +242,7 @@ def main() -> int:
         print(f"rate sweep with tick_source {a.tick_source}, executor {a.executor}:")
     best = None
     for rate in [float(x) for x in a.rates.split(",")]:
-        r = run(rate, a.window, a.flood, exe, a.executor, a.tick_source)
+        r = run(rate, a.window, a.flood, exe, a.executor, a.tick_source, record=a.record)
         show(r)
         if r["achieved"] >= 0.95 * rate and r["skipped"] == 0:
             best = r

@@ -40,6 +40,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="named protocol from config/protocols, or a path (default demo)")
     p.add_argument("--publish-rate-hz", type=float, default=1000.0,
                    help="muscle_node tick rate, Hz (default 1000: one model step per tick)")
+    p.add_argument("--stamped-lead-s", type=float, default=0.05,
+                   help="send the protocol as stamped commands this long ahead of their "
+                        "time, so that muscle_node applies them at their stamp and the "
+                        "run is free of arrival jitter (default 0.05 s; 0 = plain "
+                        "Float64 commands when due, as before)")
     p.add_argument("--rate-factor", type=float, default=1.0,
                    help="protocol_player speed factor (default 1: real time)")
     p.set_defaults(func=run)
@@ -152,7 +157,8 @@ def run(args: argparse.Namespace) -> int:
         player = _Process("protocol_player", [
             find_executable("protocol_player"), *ns,
             "-p", f"protocol:={args.protocol}",
-            "-p", f"rate_factor:={float(args.rate_factor)}"], out / "protocol_player.log")
+            "-p", f"rate_factor:={float(args.rate_factor)}",
+            "-p", f"stamped_lead_s:={float(args.stamped_lead_s)}"], out / "protocol_player.log")
         rc = player.wait(START_TIMEOUT_S + duration / args.rate_factor + 30.0)
         if rc != 0:
             raise UserError(f"protocol_player exited with status {rc} "

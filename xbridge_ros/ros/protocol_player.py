@@ -406,6 +406,17 @@ PARAMETERS: dict[str, ParameterSpec] = table([
         'qos_reliability', 'reliable',
         'reliability of both topics',
         constraints='reliable | best_effort'),
+    ParameterSpec(
+        'stamped_lead_s', 0.0,
+        '0 = publish std_msgs/Float64 commands when due; > 0 = publish them as stamped '
+        'commands (sensor_msgs/JointState on muscle_commands, names activation and the '
+        'length topic, prefixed by stamped_muscle), each sent when due and stamped this '
+        'much later (the node-clock time it is for): muscle_node applies it at the stamp, '
+        'so arrival jitter below the lead changes nothing, s', range=(0.0, 10.0)),
+    ParameterSpec(
+        'stamped_muscle', '',
+        'with stamped_lead_s: the muscle name the entries are for (a muscle_node with '
+        'muscles); empty = a muscle_node without muscles', constraints='a muscle name or empty'),
 ])
 
 
@@ -475,6 +486,16 @@ class ProtocolPlayer:
         if scale == 0:
             raise PlayerError("parameter length_scale must not be 0")
         self.length_scale, self.length_offset = scale, offset
+        self._lead_ns = int(round(float(v["stamped_lead_s"]) * 1e9))
+        self._stamped_pub = None
+        if self._lead_ns:
+            from sensor_msgs.msg import JointState
+
+            prefix = f"{v['stamped_muscle']}/" if v["stamped_muscle"] else ""
+            self._stamped_names = {"activation": prefix + "activation",
+                                   "length_cmd": prefix + self.length_topic}
+            self._JointState = JointState
+            self._stamped_pub = self.node.create_publisher(JointState, "muscle_commands", qos)
         try:
             self._pubs = {t: self.node.create_publisher(
                 Float64, self.length_topic if t == "length_cmd" else t, qos) for t in TOPICS}
@@ -548,7 +569,8 @@ class ProtocolPlayer:
         if self.state == "done":
             return
         if self.state == "waiting":
-            counts = [p.get_subscription_count() for p in self._pubs.values()]
+            counts = ([self._stamped_pub.get_subscription_count()] if self._stamped_pub
+                      else [p.get_subscription_count() for p in self._pubs.values()])
             waited = time.monotonic() - self._wait_start
             if min(counts) < self._want_subs:
                 if waited < self._sub_timeout_s:
@@ -595,7 +617,14 @@ class ProtocolPlayer:
             if due > elapsed:
                 return
             m = msgs[self._index]
-            self._pubs[m.topic].publish(self._Float64(data=self.payloads[self._index]))
+            if self._stamped_pub is not None:  # for lead_s after it is sent
+                t_ns = self._anchor_ns + self._lead_ns + int(due / self.rate_factor)
+                js = self._JointState(name=[self._stamped_names[m.topic]],
+                                      position=[float(self.payloads[self._index])])
+                js.header.stamp.sec, js.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+                self._stamped_pub.publish(js)
+            else:
+                self._pubs[m.topic].publish(self._Float64(data=self.payloads[self._index]))
             self.sent[m.topic] += 1
             self.max_late_ns = max(self.max_late_ns, int((elapsed - due) / self.rate_factor))
             self._index += 1
