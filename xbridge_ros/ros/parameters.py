@@ -80,13 +80,27 @@ def declare_parameters(node: Any, specs: Iterable[ParameterSpec],
     )
     from rclpy.parameter import Parameter
 
+    specs = list(specs)
+    plain = [s for s in specs if not isinstance(s.default, list)]
     values = {}
+    try:  # one call for all (one parameter event instead of one per parameter)
+        declared = node.declare_parameters(
+            "", [(s.name, s.default, descriptor(s)) for s in plain])
+        values.update({s.name: p.value for s, p in zip(plain, declared)})
+    except (InvalidParameterTypeException, InvalidParameterValueException,
+            ParameterException):
+        pass  # find the culprit one by one, for its own message
     for spec in specs:
+        if spec.name in values:
+            continue
         try:
             if isinstance(spec.default, list):  # a string array, maybe empty
                 value = node.declare_parameter(spec.name, Parameter.Type.STRING_ARRAY,
                                                descriptor(spec)).value
                 values[spec.name] = list(value) if value is not None else []
+                continue
+            if node.has_parameter(spec.name):
+                values[spec.name] = node.get_parameter(spec.name).value
                 continue
             values[spec.name] = node.declare_parameter(spec.name, spec.default,
                                                        descriptor(spec)).value
@@ -96,7 +110,7 @@ def declare_parameters(node: Any, specs: Iterable[ParameterSpec],
             raise error(f"parameter {spec.name}: {exc}{hint}") from None
         except (InvalidParameterValueException, ParameterException) as exc:
             raise error(f"parameter {spec.name}: {exc}") from None
-    return values
+    return {s.name: values[s.name] for s in specs}
 
 
 def undeclared_overrides(node: Any, known: Sequence[str] = ()) -> list[str]:
