@@ -6,7 +6,7 @@
   ros__parameters:
     muscles: []                 # names of several muscles (their parameters as <name>.<p>); [] = one (read-only)
     per_muscle_topics: true     # with muscles: the std_msgs topics of each muscle too (read-only)
-    dt_s: 0.001                 # model time step, s (read-only at runtime)
+    dt_s: 0.0                   # model time step, s; 0 = the preset's recommended_dt_s, else 0.001 (read-only)
     publish_rate_hz: 1000.0     # tick rate on the node clock, Hz (runtime-changeable)
     preset: thesis              # thesis | thesis_passive | gaussian_quartic (read-only)
     params_file: ""             # YAML model parameters; "" = use preset (read-only)

@@ -64,9 +64,11 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
         'outputs); false = only the set topics (muscle_states, muscle_activity, the array '
         'and stamped commands), far fewer DDS entities for hundreds of muscles'),
     ParameterSpec(
-        'dt_s', 0.001,
-        'model time step, s; each tick runs floor(clock elapsed / dt) - steps done so far',
-        range=(1e-06, 0.1)),
+        'dt_s', 0.0,
+        'model time step, s; each tick runs floor(clock elapsed / dt) - steps done so far; '
+        '0 = the smallest recommended_dt_s of the muscles\' parameter sets (a fast preset '
+        'asks for 0.1 ms: ten steps per 1 kHz tick), else 0.001',
+        range=(0.0, 0.1), constraints='0 (auto) or >= 1e-6'),
     ParameterSpec(
         'publish_rate_hz', 1000.0,
         'timer (tick) rate on the node clock, Hz; every tick that ran steps publishes once; may '

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from ..core.driver import ACTIVATIONS, MODES, DriverConfig, MuscleDriver
@@ -182,6 +182,21 @@ def check_muscle_names(names: Sequence[str]) -> tuple[str, ...]:
     return tuple(names)
 
 
+#: The time step when no parameter set recommends one, s.
+DEFAULT_DT_S = 0.001
+#: The smallest time step, s.
+MIN_DT_S = 1e-6
+
+
+def auto_dt_s(muscles: Iterable[Mapping[str, Any]]) -> float:
+    """``dt_s`` 0 (auto): the smallest ``recommended_dt_s`` of the muscles' parameter sets
+    (presets fitted with fast rates ask for a small step), else :data:`DEFAULT_DT_S`."""
+    rec = [getattr(load_model_params(m["preset"], m["params_file"]), "recommended_dt_s", 0.0)
+           for m in muscles]
+    rec = [r for r in rec if r and r > 0]
+    return min(rec) if rec else DEFAULT_DT_S
+
+
 def build_loop(v: Mapping[str, Any], *, sim_time: bool,
                muscles: Mapping[str, Mapping[str, Any]] | None = None) -> MuscleLoop:
     """The muscle loop the parameter values describe, each muscle checked by a trial step.
@@ -197,11 +212,14 @@ def build_loop(v: Mapping[str, Any], *, sim_time: bool,
     Raises:
         MuscleConfigError: a value is invalid (the message names it, and the muscle).
     """
-    dt = float(v["dt_s"])
+    values = dict(muscles) if muscles else {"": v}
     if muscles:
         check_muscle_names(list(muscles))
-        built = [build_muscle(name, mv, dt) for name, mv in muscles.items()]
-    else:
-        built = [build_muscle("", v, dt)]
+    dt = float(v["dt_s"])
+    if dt == 0.0:  # auto: what the parameter sets ask for
+        dt = auto_dt_s(values.values())
+    elif dt < MIN_DT_S:
+        raise MuscleConfigError(f"parameter dt_s={dt!r} must be 0 (auto) or >= {MIN_DT_S} s")
+    built = [build_muscle(name, mv, dt) for name, mv in values.items()]
     return MuscleLoop(built, dt, max_catchup_steps=int(v["max_catchup_steps"]),
                       anchor_offset_ns=0 if sim_time else int(round(dt * 5e8)))
