@@ -25,6 +25,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -53,8 +54,16 @@ needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed"
 BACKEND_PARAMS = ["numpy", pytest.param("numba", marks=needs_numba)]
 
 
-def _protocol(name: str):
-    params = [HalfSarcomereParams.from_dict(json.loads(s)) for s in GOLDEN[f"{name}/params"]]
+def _protocol(name: str, slack_rules: str = "recorded"):
+    """(params, dt, f_act, cmd, initial length) of a golden protocol.
+
+    The golden params predate the slack force tolerance and unloaded rule (MODEL_SPEC
+    "Slack"): ``"recorded"`` reads them as every old record is read, the missing keys
+    pinned to :meth:`HalfSarcomereParams.slack_rules_off`; ``"defaults"`` gives them the
+    present defaults."""
+    base = HalfSarcomereParams.slack_rules_off() if slack_rules == "recorded" else {}
+    params = [HalfSarcomereParams.from_dict({**base, **json.loads(s)})
+              for s in GOLDEN[f"{name}/params"]]
     return (params, float(GOLDEN[f"{name}/dt"]), GOLDEN[f"{name}/f_act"],
             GOLDEN[f"{name}/cmd"], GOLDEN[f"{name}/initial_length"])
 
@@ -104,6 +113,11 @@ def test_run_reproduces_golden_outputs(name, backend):
     b = _batch(name, backend)
     out = b.run(dt, fa, cmd)
     _check(name, out, params)
+    if backend == "numpy" and platform.machine() == "x86_64":
+        # the file's own model (slack rules off, as its params are read): bit for bit
+        # where it was made (x86-64; numpy's SIMD sums may round otherwise elsewhere)
+        for c in COLUMNS:
+            np.testing.assert_array_equal(out[c], GOLDEN[f"{name}/{c}"], err_msg=c)
     assert b.step_count == fa.shape[0]
     n_ref = GOLDEN[f"{name}/n_final"]
     assert np.max(np.abs(b.bound_distribution - n_ref)) <= 1e-9

@@ -147,11 +147,16 @@ def test_length_never_below_minimum_and_recovers_to_command():
     assert not r.slack and r.hs_length == 1140.0
 
 
-def test_relaxed_muscle_without_passive_force_goes_slack_on_shortening():
-    # MODEL_SPEC: with no bound bridges and no passive force L_zero is the
-    # current length, so any shortening leaves the half-sarcomere slack
+def test_relaxed_muscle_without_passive_force_follows_shortening_commands():
+    # MODEL_SPEC "Slack", nothing bound: with no bound bridges and no passive force
+    # the half-sarcomere bears no force at any length: unloaded, it follows the command
     hs = HalfSarcomere()
     r = hs.step(DT, 0.0, 1100.0)
+    assert not r.slack and r.hs_length == 1100.0 and r.force == 0.0
+    # the model before that rule (slack rules off): L_zero is the current length, so any
+    # shortening left the half-sarcomere slack there
+    old = HalfSarcomere(preset("thesis").replace(**HalfSarcomereParams.slack_rules_off()))
+    r = old.step(DT, 0.0, 1100.0)
     assert r.slack and r.hs_length == L0 and r.force == 0.0
     # with the linear passive force on it shortens to its slack length instead
     hp = HalfSarcomere("thesis_passive")

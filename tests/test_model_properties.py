@@ -7,6 +7,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from xbridge_ros.core import HalfSarcomereBatch, preset
+from xbridge_ros.core.model import numba_available
 
 PRESETS = ["thesis", "thesis_passive", "gaussian_quartic", "offset"]
 
@@ -121,3 +122,32 @@ def test_batch_cells_are_independent(seed):
             rs = s.step(1e-3, fa[i], L[i])
             assert abs(rb.force[i] - rs.force[0]) <= 1e-9 * max(1.0, abs(rs.force[0]))
             assert rb.slack[i] == rs.slack[0]
+
+
+BACKENDS = ["numpy", "numba"] if numba_available() else ["numpy"]
+# held commands anywhere from below the minimum length to beyond filament overlap
+jumps = st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(600.0, 2100.0),
+                           st.integers(1, 30)), min_size=1, max_size=6)
+
+
+@settings_
+@given(protocol=jumps, which=st.sampled_from(PRESETS), backend=st.sampled_from(BACKENDS))
+def test_unloaded_and_zero_force_steps_follow_the_command(protocol, which, backend):
+    # MODEL_SPEC "Slack": a step that starts with (almost) nothing bound and no passive
+    # force up to max(L, target), or with |F| within the force tolerance and a command
+    # not shorter than L, is ordinary length control: L goes to the target exactly
+    p = preset("thesis").replace(passive_offset_N_per_m2=2e4) if which == "offset" \
+        else preset(which)
+    model = HalfSarcomereBatch(p, 1, initial_length_nm=1160.0, backend=backend)
+    for f_act, cmd, steps in protocol:
+        target = max(cmd, p.min_length_nm)
+        for _ in range(steps):
+            fb0, F0 = float(model.last.f_bound[0]), float(model.last.force[0])
+            L_prev = float(model.hs_length_nm[0])
+            r = model.step(1e-3, f_act, cmd)
+            unloaded = fb0 < p.slack_min_bound_fraction and \
+                float(model.passive_force(max(L_prev, target))[0]) == 0.0
+            zero = abs(F0) <= p.force_tolerance_N_per_m2 and target >= L_prev
+            if unloaded or zero:
+                assert r.hs_length[0] == target
+                assert r.slack[0] == (target != cmd)

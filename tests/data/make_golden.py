@@ -32,11 +32,14 @@ def _hold(L, T):
 
 def protocols():
     """name -> (params list, dt, f_act (T, N), cmd (T, N), initial length (N,))."""
-    thesis = preset("thesis")
-    passive = preset("thesis_passive")
+    # the model the golden file records predates MODEL_SPEC's slack force tolerance and
+    # unloaded rule: its params (stored without those keys) have them off
+    off = HalfSarcomereParams.slack_rules_off()
+    thesis = preset("thesis").replace(**off)
+    passive = preset("thesis_passive").replace(**off)
     offset = thesis.replace(passive_offset_N_per_m2=2.0e4)
     expo = thesis.replace(passive_mode="exponential", passive_offset_N_per_m2=1.0e3)
-    gq = preset("gaussian_quartic")
+    gq = preset("gaussian_quartic").replace(**off)
     stiff = thesis.replace(compliance_factor=0.8, x_ps_nm=4.0)
     out = {}
 

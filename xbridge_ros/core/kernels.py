@@ -48,6 +48,7 @@ ROOT_TOLERANCE_NM = 1e-10
 # parameter indices in a constants row
 P_THIN, P_THICK, P_MAXOV, P_FALLOFF, P_K, P_C, P_MINL, P_PCODE = 0, 1, 2, 3, 4, 5, 6, 7
 P_KP, P_LS, P_SIGMA, P_LSCALE, P_OFFSET, P_DX = 8, 9, 10, 11, 12, 13
+P_FTOL, P_MINFB = 14, 15  # force tolerance, slack_min_bound_fraction
 #: where x + x_ps starts in a constants row (then decay, then gain, nb values each)
 C_XV = 16
 #: where n starts in a state row; before it: L, L_cmd, f_act, sum n, sum n (x + x_ps), cached
@@ -328,7 +329,7 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
     ROOT_TOLERANCE_NM wide (the false-position point itself when F >= 0 there,
     closer to the exact root than the model's bracket end).
     """
-    if F_now == 0.0:
+    if abs(F_now) <= c[P_FTOL]:  # zero within the force tolerance
         return 0.0, OK
     nb = n.size
     dx = c[P_DX]
@@ -392,16 +393,17 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
         s_prev = s
         F_prev = Fs
         D_prev = D
-    # ---- the root inside [a, b]
-    if fa == 0.0:
+    # ---- the root inside [a, b]; |F| <= the force tolerance counts as zero
+    tol = c[P_FTOL]
+    if abs(fa) <= tol:
         return a, OK
-    if fb_ == 0.0:
+    if abs(fb_) <= tol:
         return b, OK
     if c[P_PCODE] != 2.0 and b - a > ROOT_TOLERANCE_NM:
         x = (a * fb_ - b * fa) / (fb_ - fa)
         if a < x < b:
             fx = _force_in(c, L, x, Da, Db, k_lo)
-            if fx == 0.0:
+            if abs(fx) <= tol:
                 return x, OK
             est = x - fx * ((b - a) / (fb_ - fa))
             margin = 1e-12 + 16.0 * 2.220446049250313e-16 * abs(x)
@@ -428,7 +430,7 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
         if not (a < x < b):
             x = 0.5 * (a + b)
         fx = _force_in(c, L, x, Da, Db, k_lo)
-        if fx == 0.0:
+        if abs(fx) <= tol:
             return x, OK
         if (fx > 0) == (fb_ > 0):
             b, fb_ = x, fx
@@ -447,11 +449,12 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
 def _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst):
     """model._slack_step: (L_new, status); on OK the new distribution is in dst."""
     ds = target - L
-    if F0 > 0:
+    tol = c[P_FTOL]
+    if F0 > tol:
         s0, st = _find_zero(n, c, L, D0, fb0, F0, ds)
         if st != OK:
             return 0.0, st
-    elif F0 == 0:
+    elif F0 >= -tol:  # zero force within the tolerance
         if ds >= 0:
             return 0.0, _NONE
         s0 = 0.0
@@ -499,11 +502,14 @@ def _cell_step(n, c, L, fb0, D0, fa, cmd, w1, w2, dst):
     target = max(cmd, c[P_MINL])
     ds = target - L
     F0 = c[P_K] * D0 + _passive(c, L)
-    if F0 < 0 or (ds < 0 and (F0 == 0 or
-                              F0 + ds * (c[P_K] * c[P_C] * fb0 + _passive_slope(c, L)) <= 0)):
-        L_new, st = _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst)
-        if st != _NONE:
-            return L_new, st
+    tol = c[P_FTOL]
+    if F0 < -tol or (ds < 0 and (abs(F0) <= tol or
+                                 F0 + ds * (c[P_K] * c[P_C] * fb0 + _passive_slope(c, L)) <= 0)):
+        # unless unloaded: nothing bound, no passive force up to max(L, target)
+        if not (fb0 < c[P_MINFB] and _passive(c, max(L, target)) == 0.0):
+            L_new, st = _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst)
+            if st != _NONE:
+                return L_new, st
     fo = _overlap(c, target)
     A = max(0.0, min(fa, fa * fo) - fb0)
     if ds != 0:

@@ -248,6 +248,8 @@ class HalfSarcomereBatch:
         self._sigma = arr("passive_sigma_N_per_m2")
         self._lscale = arr("passive_length_scale_nm")
         self._offset = arr("passive_offset_N_per_m2")
+        self._ftol = arr("force_tolerance_N_per_m2")
+        self._min_bound = arr("slack_min_bound_fraction")
         rates = [rates_per_s(p) for p in ps]
         self._f = np.array([r[0] for r in rates])
         self._g = np.array([r[1] for r in rates])
@@ -265,7 +267,8 @@ class HalfSarcomereBatch:
                            (k.P_MINL, self._min_length), (k.P_PCODE, self._passive_code),
                            (k.P_KP, self._kp), (k.P_LS, self._Ls), (k.P_SIGMA, self._sigma),
                            (k.P_LSCALE, self._lscale), (k.P_OFFSET, self._offset),
-                           (k.P_DX, np.full(self.n_cells, self.dx_nm))):
+                           (k.P_DX, np.full(self.n_cells, self.dx_nm)),
+                           (k.P_FTOL, self._ftol), (k.P_MINFB, self._min_bound)):
                 base[:, col] = v
             base[:, k.C_XV:] = self._xv
             self._C_base = base
@@ -457,8 +460,13 @@ class HalfSarcomereBatch:
         F0 = self._K * _rowdot(n, self._xv) + self.passive_force(L)
         # F(s) >= F0 + s (K c f_bound + passive slope) for s < 0: where that
         # lower bound stays positive at the command, no root lies before it.
+        # |F0| <= force tolerance counts as zero force (MODEL_SPEC "Slack").
         bound = F0 + ds * (self._K * self._compliance * fb0 + self._passive_slope(L))
-        maybe = (F0 < 0) | ((ds < 0) & ((F0 == 0) | (bound <= 0)))
+        maybe = (F0 < -self._ftol) | ((ds < 0) & ((np.abs(F0) <= self._ftol) | (bound <= 0)))
+        if np.any(maybe):
+            # nothing bound and no passive force over the step's lengths (passive force
+            # never falls with length): unloaded, the step is ordinary length control
+            maybe &= ~self._unloaded(fb0, np.maximum(L, target))
 
         # ordinary length-control step for every cell
         fo = self.overlap(target)
@@ -627,7 +635,8 @@ class HalfSarcomereBatch:
         bracket an Illinois false-position iteration narrows it to
         ROOT_TOLERANCE_NM and the end with force >= 0 is returned.
         """
-        if F_now == 0.0:
+        tol = self._ftol[i]
+        if abs(F_now) <= tol:  # zero within the force tolerance
             return 0.0
         h = self.dx_nm / self._compliance[i]
         f = lambda s: self._cell_force(i, n_row, L, s)  # noqa: E731
@@ -640,7 +649,7 @@ class HalfSarcomereBatch:
                     s = s_limit
                 Fs = f(s)
                 if Fs <= 0:
-                    return _illinois(f, s, Fs, prev_s, prev_F)
+                    return _illinois(f, s, Fs, prev_s, prev_F, tol)
                 if s == s_limit:
                     return None
                 prev_s, prev_F = s, Fs
@@ -652,7 +661,7 @@ class HalfSarcomereBatch:
         while s < 1e7:
             Fs = f(s)
             if Fs >= 0:
-                return _illinois(f, prev_s, prev_F, s, Fs)
+                return _illinois(f, prev_s, prev_F, s, Fs, tol)
             prev_s, prev_F = s, Fs
             if s >= exhausted:
                 step *= 2.0
@@ -665,11 +674,12 @@ class HalfSarcomereBatch:
                     ) -> tuple[np.ndarray, float] | None:
         """The slack form of a step for cell i, or None if the step is ordinary."""
         ds = target - L
-        if F0 > 0:
+        tol = self._ftol[i]
+        if F0 > tol:
             s0 = self._find_zero(i, n_row, L, F0, ds)
             if s0 is None:
                 return None
-        elif F0 == 0:
+        elif F0 >= -tol:  # zero force within the tolerance
             if ds >= 0:
                 return None
             s0 = 0.0
@@ -688,6 +698,14 @@ class HalfSarcomereBatch:
         L_new = target if s1 is None else max(L1 + s1, target)
         n3 = _shift_row(n2, c * (L_new - L1) / self.dx_nm) if L_new != L1 else n2
         return n3, L_new
+
+    def _unloaded(self, f_bound: np.ndarray, L_max: np.ndarray) -> np.ndarray:
+        """Cells that bear no force at any length up to L_max (nm): MODEL_SPEC "Nothing bound".
+
+        f_bound below slack_min_bound_fraction and no passive force at L_max
+        (passive force never falls with length, so none at any shorter length).
+        """
+        return (f_bound < self._min_bound) & (self.passive_force(L_max) == 0.0)
 
     # ---------------------------------------------------------------- helpers
     def _vector(self, value: Any, name: str) -> np.ndarray:
@@ -896,17 +914,18 @@ def _shift_row(row: np.ndarray, p: float) -> np.ndarray:
     return _shift_rows(row[None, :], np.array([p]))[0]
 
 
-def _illinois(f, a: float, fa: float, b: float, fb: float) -> float:
+def _illinois(f, a: float, fa: float, b: float, fb: float, tol: float = 0.0) -> float:
     """Bracketed root of f on [a, b] (fa and fb of opposite signs or zero).
 
     Illinois false position; stops when the bracket is narrower than
-    ROOT_TOLERANCE_NM or f is exactly 0, and returns the end with f >= 0.
+    ROOT_TOLERANCE_NM or |f| <= tol (the force tolerance: zero force), and
+    returns the end with f >= 0.
     """
     if a > b:
         a, fa, b, fb = b, fb, a, fa
-    if fa == 0.0:
+    if abs(fa) <= tol:
         return a
-    if fb == 0.0:
+    if abs(fb) <= tol:
         return b
     side = 0
     for _ in range(200):
@@ -916,7 +935,7 @@ def _illinois(f, a: float, fa: float, b: float, fb: float) -> float:
         if not (a < c < b):
             c = 0.5 * (a + b)
         fc = f(c)
-        if fc == 0.0:
+        if abs(fc) <= tol:
             return c
         if (fc > 0) == (fb > 0):
             b, fb = c, fc

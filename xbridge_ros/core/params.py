@@ -60,8 +60,15 @@ class HalfSarcomereParams:
         (exp((L - ``passive_slack_length_nm``) / ``passive_length_scale_nm``) - 1).
         ``passive_offset_N_per_m2`` is a constant force added to the total (the
         thesis's force-velocity experiment applies one); 0 by default.
-    Slack
+    Slack (MODEL_SPEC "Slack")
         ``min_length_nm``: the half-sarcomere never becomes shorter (nm).
+        ``force_tolerance_N_per_m2``: a total force of at most this magnitude
+        (N m^-2) counts as zero in the slack test: the zero-force length is the
+        current length and no root is searched (rounding-level force does not
+        make the half-sarcomere slack). ``slack_min_bound_fraction``: below this
+        bound fraction, with no passive force over the step's lengths, the
+        half-sarcomere is unloaded and follows the command (ordinary length
+        control, not slack). Both 0 give the model from before these rules.
     """
 
     # strain grid
@@ -102,6 +109,8 @@ class HalfSarcomereParams:
     passive_offset_N_per_m2: float = 0.0
     # slack
     min_length_nm: float = 815.0
+    force_tolerance_N_per_m2: float = 1e-6
+    slack_min_bound_fraction: float = 1e-9
     #: free-text provenance, kept with recordings; not used by the equations
     description: str = field(default="", compare=False)
 
@@ -159,6 +168,24 @@ class HalfSarcomereParams:
             raise ParameterError(
                 f"parameter detach_pos_x_nm={self.detach_pos_x_nm!r} must be >= "
                 f"detach_neg_x_nm={self.detach_neg_x_nm!r}")
+        self._validate_slack()
+
+    def _validate_slack(self) -> None:
+        """The slack section: tolerances >= 0, the bound fraction at most 1."""
+        if self.force_tolerance_N_per_m2 < 0:
+            raise ParameterError(f"parameter force_tolerance_N_per_m2="
+                                 f"{self.force_tolerance_N_per_m2!r} must be >= 0")
+        if not 0 <= self.slack_min_bound_fraction <= 1:
+            raise ParameterError(f"parameter slack_min_bound_fraction="
+                                 f"{self.slack_min_bound_fraction!r} must be in [0, 1]")
+
+    @staticmethod
+    def slack_rules_off() -> dict[str, float]:
+        """The slack-section values of the model before MODEL_SPEC's force tolerance and
+        unloaded rule (both 0: bit-identical to it); for records whose params lack them,
+        e.g. ``HalfSarcomereParams.from_dict({**HalfSarcomereParams.slack_rules_off(),
+        **recorded})``."""
+        return {"force_tolerance_N_per_m2": 0.0, "slack_min_bound_fraction": 0.0}
 
     # ------------------------------------------------------------ derived values
     @property
