@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from . import validation as check
 from .model import HalfSarcomere, ModelInputError, StepResult
 from .params import HalfSarcomereParams, ParameterError
 
@@ -143,16 +144,8 @@ class CalciumActivation:
 
     def step(self, dt_s: float, calcium_M: float) -> ActivationStepResult:
         """Advance by dt_s (s) with calcium held at calcium_M (mol/L, finite, >= 0)."""
-        try:
-            dt = float(dt_s)
-            ca = float(calcium_M)
-        except (TypeError, ValueError):
-            raise ModelInputError("dt_s and calcium_M must be numbers") from None
-        if not (math.isfinite(dt) and dt > 0):
-            raise ModelInputError(f"dt_s={dt_s!r} must be a finite time step > 0 s")
-        if not (math.isfinite(ca) and ca >= 0):
-            raise ModelInputError(f"calcium_M={calcium_M!r} must be a finite concentration "
-                                  f">= 0 mol/L")
+        dt = check.time_step_s(dt_s)
+        ca = check.concentration_M(calcium_M, "calcium_M")
         kc = self.k_on_per_M_per_s * ca
         k = kc + self.k_off_per_s
         if k > 0:

@@ -41,6 +41,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from . import validation as check
 from .activation import DEFAULT_K_OFF_PER_S, DEFAULT_K_ON_PER_M_PER_S, CalciumActivation
 from .force_control import ForceControlledHalfSarcomere
 from .model import HalfSarcomere, ModelInputError
@@ -68,7 +69,7 @@ _MODE_OUT = {
               "converged", "n_trials"),
 }
 _FRACTIONS = ("activation", "gamma_dynamic", "gamma_static")
-_POSITIVE = ("length_cmd_nm", "mtu_length_m")
+_LENGTH_UNITS = {"length_cmd_nm": "nm", "mtu_length_m": "m"}
 _SPINDLE_OUT = ("ia_rate_spikes_per_s", "ii_rate_spikes_per_s", "bag_force_N_per_m2",
                 "chain_force_N_per_m2")
 
@@ -344,20 +345,15 @@ class MuscleDriver:
                     f"unknown command {name!r} for mode={self._cfg.mode!r}, "
                     f"activation={self._cfg.activation!r}; commands are "
                     f"{', '.join(self._cmd_names)}")
-            if isinstance(value, bool):
-                raise ModelInputError(f"command {name}={value!r} is not a number")
-            try:
-                v = float(value)
-            except (TypeError, ValueError):
-                raise ModelInputError(f"command {name}={value!r} is not a number") from None
-            if not math.isfinite(v):
-                raise ModelInputError(f"command {name}={value!r} must be finite")
-            if name in _FRACTIONS and not 0.0 <= v <= 1.0:
-                raise ModelInputError(f"command {name}={value!r} must be in [0, 1]")
-            if name in _POSITIVE and not v > 0.0:
-                raise ModelInputError(f"command {name}={value!r} must be a length > 0")
-            if name == "calcium_M" and v < 0.0:
-                raise ModelInputError(f"command calcium_M={value!r} must be >= 0 mol/L")
+            label = f"command {name}"
+            if name in _FRACTIONS:
+                v = check.fraction(value, label, allow_bool=False)
+            elif name in _LENGTH_UNITS:
+                v = check.length(value, label, _LENGTH_UNITS[name], allow_bool=False)
+            elif name == "calcium_M":
+                v = check.concentration_M(value, label, allow_bool=False)
+            else:
+                v = check.finite(value, label, allow_bool=False)
             held[name] = v
         return held
 

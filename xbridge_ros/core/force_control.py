@@ -37,7 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from .model import HalfSarcomere, ModelInputError
+from . import validation as check
+from .model import HalfSarcomere
 from .params import HalfSarcomereParams, ParameterError, preset
 
 __all__ = [
@@ -352,18 +353,9 @@ class ForceControlledHalfSarcomere:
             A :class:`ForceControlStepResult`. Invalid input raises
             :class:`ModelInputError` and leaves the state untouched.
         """
-        try:
-            dt = float(dt_s)
-            fa = float(f_act)
-            Fc = float(force_cmd_N_per_m2)
-        except (TypeError, ValueError):
-            raise ModelInputError("dt_s, f_act and force_cmd_N_per_m2 must be numbers") from None
-        if not (math.isfinite(dt) and dt > 0):
-            raise ModelInputError(f"dt_s={dt_s!r} must be a finite time step > 0 s")
-        if not (0.0 <= fa <= 1.0):
-            raise ModelInputError(f"f_act={f_act!r} must be finite and in [0, 1]")
-        if not math.isfinite(Fc):
-            raise ModelInputError(f"force_cmd_N_per_m2={force_cmd_N_per_m2!r} must be finite")
+        dt = check.time_step_s(dt_s)
+        fa = check.fraction(f_act, "f_act")
+        Fc = check.finite(force_cmd_N_per_m2, "force_cmd_N_per_m2")
         model = self.model
         saved = model.get_state()
         L = float(saved["hs_length_nm"][0])
@@ -452,8 +444,7 @@ def run_isotonic_release(params: HalfSarcomereParams | str = "thesis",
     fc = ForceControlledHalfSarcomere(p, L0, backend=backend)
     w = (t >= window_s[0] - 1e-12) & (t <= window_s[1] + 1e-12)
     for j, frac in enumerate(loads):
-        fc.model.set_state(state)
-        fc._last_velocity = 0.0
+        fc.set_state({"model": state, "last_velocity": 0.0, "last": None})
         for k in range(n):
             r = fc.step(dt_s, f_act, frac * F_iso)
             lengths[k, j] = r.hs_length_nm

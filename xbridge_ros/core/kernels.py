@@ -1,4 +1,4 @@
-"""Compiled (numba) form of the half-sarcomere step: the same algorithm as model.py.
+"""Compiled (numba) form of the half-sarcomere step: the same algorithm as the numpy one.
 
 This module is imported only when a model is built with the ``"numba"`` backend
 (``"auto"`` picks it when numba is installed), so importing
@@ -8,30 +8,28 @@ all are cached on disk (``cache=True``; numba falls back to a user cache directo
 when the package directory is read-only, and to no cache at all when no directory
 is writable). The small helpers are inlined into their callers (see :func:`_inline`).
 
-Every function mirrors one piece of :class:`xbridge_ros.core.model.HalfSarcomereBatch`
-operation for operation (no fastmath, no reassociation), so the two backends
-agree to rounding; only the order of the sums over bins differs (numpy uses
-pairwise / SIMD sums), so they are not bit-identical. The one deliberate
-difference is inside the slack root search, which finds the same roots (to
-rounding, within ROOT_TOLERANCE_NM) without building shifted distributions:
-see :func:`_find_zero`. Within this backend the
+Every function mirrors one piece of the numpy step
+(:class:`xbridge_ros.core.backends.NumpyBackend`) operation for operation (no
+fastmath, no reassociation), so the two backends agree to rounding; only the order
+of the sums over bins differs (numpy uses pairwise / SIMD sums), so they are not
+bit-identical. The one deliberate difference is inside the slack root search,
+which finds the same roots (to rounding, within ROOT_TOLERANCE_NM) without
+building shifted distributions: see :func:`_find_zero`. Within this backend the
 same inputs always give bit-identical outputs, and one multi-step call
 (:func:`run_cells`) gives exactly what the same steps one at a time give.
 
-Array layouts (one row per cell, float64, C-contiguous):
-
-* state ``S``: ``[L, L_cmd, f_act, sum(n), sum(n (x + x_ps)), cached, n_0 .. n_{nb-1}]``
-  (:data:`S_N` is where n starts). The two sums are the last step's outputs, which
-  the next step needs again; ``cached`` is 1 when they are valid (0 after the
-  model packs a new state), and they are recomputed, by the same function, when not;
-* constants ``C`` for one dt: ``[params (:data:`C_XV` values) | x + x_ps | exp(-g dt) |
-  f/g (1 - exp(-g dt))]``, the params at the indices ``P_*``.
-
-Kernel outputs per cell and step: :data:`OUT_NAMES`.
+The array layouts (state ``S``, constants ``C`` for one dt), the tolerances and
+the status codes are those of :mod:`xbridge_ros.core.numerics`, shared with the
+numpy step. Numba freezes module globals into the compiled code, and its on-disk
+cache is keyed on this file only, so a cache compiled against other values of
+those shared numbers would be stale: :func:`_frozen` returns the values the cached
+code was compiled with, and the cache is flushed (everything recompiles, ~9 s) when
+they differ from numerics'.
 
 Status codes returned: ``OK`` (0); ``NO_ROOT`` (a lengthening search found no
-zero-force length within 1e7 nm; the model raises); ``BAD_INPUT`` (step_one only:
-activation or command out of range; the model's validating path raises).
+zero-force length within ZERO_SEARCH_LIMIT_NM; the model raises); ``BAD_INPUT``
+(step_one only: activation or command out of range; the model's validating path
+raises).
 """
 
 from __future__ import annotations
@@ -41,31 +39,46 @@ import math
 import numpy as np
 from numba import njit, types
 
-#: The bracketed root search stops when the bracket is narrower than this (nm);
-#: equal to model.ROOT_TOLERANCE_NM (checked by the model when it loads this module).
-ROOT_TOLERANCE_NM = 1e-10
-
-# parameter indices in a constants row
-P_THIN, P_THICK, P_MAXOV, P_FALLOFF, P_K, P_C, P_MINL, P_PCODE = 0, 1, 2, 3, 4, 5, 6, 7
-P_KP, P_LS, P_SIGMA, P_LSCALE, P_OFFSET, P_DX = 8, 9, 10, 11, 12, 13
-P_FTOL, P_MINFB = 14, 15  # force tolerance, slack_min_bound_fraction
-#: where x + x_ps starts in a constants row (then decay, then gain, nb values each)
-C_XV = 16
-#: where n starts in a state row; before it: L, L_cmd, f_act, sum n, sum n (x + x_ps), cached
-S_N = 6
-_S_FB, _S_D, _S_OK = 3, 4, 5
-#: kernel output columns
-OUT_NAMES = ("force", "force_active", "force_passive", "f_bound", "f_overlap", "hs_length",
-             "slack")
-N_OUT = len(OUT_NAMES)
-
-#: Smallest normal float64. Populations below it are flushed to zero (see _kinetics).
-TINY = 2.2250738585072014e-308
-
-OK = 0
-NO_ROOT = 2
-BAD_INPUT = 3
-_NONE = 1  # internal: "no root before the limit" / "the step is not slack"
+# the tolerances, limits, layouts and status codes shared with the numpy step, defined
+# once in numerics; numba freezes them into the compiled code (see _frozen below)
+from .numerics import (  # noqa: E402, F401  (re-exported: the model reads them here)
+    BAD_INPUT,
+    C_XV,
+    N_OUT,
+    NO_ROOT,
+    NONE,
+    OK,
+    OUT_NAMES,
+    P_C,
+    P_DT,
+    P_DX,
+    P_FALLOFF,
+    P_FTOL,
+    P_K,
+    P_KP,
+    P_LS,
+    P_LSCALE,
+    P_MAXOV,
+    P_MINFB,
+    P_MINL,
+    P_OFFSET,
+    P_PCODE,
+    P_SIGMA,
+    P_THICK,
+    P_THIN,
+    ROOT_MAX_ITERATIONS,
+    ROOT_TOLERANCE_NM,
+    S_D,
+    S_FACT,
+    S_FB,
+    S_L,
+    S_LCMD,
+    S_N,
+    S_OK,
+    TINY,
+    ZERO_SEARCH_LIMIT_NM,
+    fingerprint,
+)
 
 
 def _jit(fn, inline="never"):
@@ -93,7 +106,7 @@ def _inline(fn):
 # ------------------------------------------------------------------ physics
 @_inline
 def _passive(c, L):
-    # no passive force below the slack length (as model.HalfSarcomereBatch.passive_force)
+    # no passive force below the slack length (as backends.CellConstants.passive_force)
     code = c[P_PCODE]
     d = max(L - c[P_LS], 0.0)
     if code == 1.0:
@@ -308,7 +321,7 @@ def _force_in(c, L, s, Da, Db, k_lo):
 
 @_jit
 def _find_zero(n, c, L, D0, fb, F_now, s_limit):
-    """model.HalfSarcomereBatch._find_zero: (s, status), status OK, _NONE or NO_ROOT.
+    """backends.NumpyBackend._find_zero: (s, status), status OK, NONE or NO_ROOT.
 
     D0 = _dot(n, c) and fb = _sum(n), up to rounding. The bracket walk steps over
     the breakpoints of the piecewise-linear F(s) (a shift by a whole bin, k = -1,
@@ -370,7 +383,7 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
                 if s_prev >= exhausted:
                     step *= 2.0
                 s = s_prev + step
-        if not short and s >= 1e7:
+        if not short and s >= ZERO_SEARCH_LIMIT_NM:
             return 0.0, NO_ROOT
         if short:
             if s <= s_limit:
@@ -383,7 +396,7 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
                 Da, Db, k_lo = D, D_prev, -m
                 break
             if s == s_limit:
-                return 0.0, _NONE
+                return 0.0, NONE
         else:
             Fs = c[P_K] * D + _passive(c, L + s)
             if Fs >= 0:
@@ -423,7 +436,7 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
             else:
                 a, fa = x, fx
     side = 0
-    for _ in range(200):
+    for _ in range(ROOT_MAX_ITERATIONS):
         if b - a <= ROOT_TOLERANCE_NM:
             break
         x = (a * fb_ - b * fa) / (fb_ - fa)
@@ -447,7 +460,7 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
 
 @_jit
 def _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst):
-    """model._slack_step: (L_new, status); on OK the new distribution is in dst."""
+    """backends.NumpyBackend._slack_step: (L_new, status); on OK the new distribution is in dst."""
     ds = target - L
     tol = c[P_FTOL]
     if F0 > tol:
@@ -456,14 +469,14 @@ def _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst):
             return 0.0, st
     elif F0 >= -tol:  # zero force within the tolerance
         if ds >= 0:
-            return 0.0, _NONE
+            return 0.0, NONE
         s0 = 0.0
     else:
         s0, st = _find_zero(n, c, L, D0, fb0, F0, -math.inf)
         if st != OK:
             return 0.0, st
         if L + s0 <= target:
-            return 0.0, _NONE
+            return 0.0, NONE
     L1 = L + s0
     cf = c[P_C]
     dx = c[P_DX]
@@ -481,7 +494,7 @@ def _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst):
     s1, st = _find_zero(w2, c, L1, D2, fb2, F1, target - L1)
     if st == NO_ROOT:
         return 0.0, st
-    if st == _NONE:
+    if st == NONE:
         L_new = target
     else:
         L_new = max(L1 + s1, target)
@@ -508,7 +521,7 @@ def _cell_step(n, c, L, fb0, D0, fa, cmd, w1, w2, dst):
         # unless unloaded: nothing bound, no passive force up to max(L, target)
         if not (fb0 < c[P_MINFB] and _passive(c, max(L, target)) == 0.0):
             L_new, st = _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst)
-            if st != _NONE:
+            if st != NONE:
                 return L_new, st
     fo = _overlap(c, target)
     A = max(0.0, min(fa, fa * fo) - fb0)
@@ -540,12 +553,12 @@ def _outputs(n, c, L, cmd, out):
 @_inline
 def _sums(s, c):
     """(sum n, D) of state row s: the cached values, or computed (and cached)."""
-    if s[_S_OK] != 1.0:
+    if s[S_OK] != 1.0:
         n = s[S_N:]
-        s[_S_FB] = _sum(n)
-        s[_S_D] = _dot(n, c)
-        s[_S_OK] = 1.0
-    return s[_S_FB], s[_S_D]
+        s[S_FB] = _sum(n)
+        s[S_D] = _dot(n, c)
+        s[S_OK] = 1.0
+    return s[S_FB], s[S_D]
 
 
 # ------------------------------------------------------------- entry points
@@ -553,12 +566,12 @@ def _step_one(S, C, fa, cmd):
     """One step of cell 0, in place in S on success.
 
     Returns (status, force, force_active, force_passive, f_bound, f_overlap, hs_length,
-    f_act, cmd_length); status BAD_INPUT when fa is not in [0, 1] or cmd not a finite
+    f_act, cmd_length, dt_s); status BAD_INPUT when fa is not in [0, 1] or cmd not a finite
     length > 0 (the model then takes its validating path). On a status other than OK
     the state is untouched (but for its cached sums).
     """
     if not (0.0 <= fa <= 1.0) or not (0.0 < cmd < math.inf):
-        return BAD_INPUT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, fa, cmd
+        return BAD_INPUT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, fa, cmd, 0.0
     s = S[0]
     c = C[0]
     nb = s.size - S_N
@@ -566,28 +579,52 @@ def _step_one(S, C, fa, cmd):
     fb0, D0 = _sums(s, c)
     n = s[S_N:]
     dst = work[2 * nb:3 * nb]
-    L_new, st = _cell_step(n, c, s[0], fb0, D0, fa, cmd, work[:nb], work[nb:2 * nb], dst)
+    L_new, st = _cell_step(n, c, s[S_L], fb0, D0, fa, cmd, work[:nb], work[nb:2 * nb], dst)
     if st != OK:
-        return st, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, fa, cmd
+        return st, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, fa, cmd, 0.0
     D = _dot(dst, c)
     fb = _sum(dst)
     for j in range(nb):
         n[j] = dst[j]
     active = c[P_K] * D
     passive = _passive(c, L_new)
-    s[0] = L_new
-    s[1] = cmd
-    s[2] = fa
-    s[_S_FB] = fb
-    s[_S_D] = D
-    s[_S_OK] = 1.0
-    return st, active + passive, active, passive, fb, _overlap(c, L_new), L_new, fa, cmd
+    s[S_L] = L_new
+    s[S_LCMD] = cmd
+    s[S_FACT] = fa
+    s[S_FB] = fb
+    s[S_D] = D
+    s[S_OK] = 1.0
+    return (st, active + passive, active, passive, fb, _overlap(c, L_new), L_new, fa, cmd,
+            c[P_DT])
 
+
+@_jit
+def _frozen():
+    """The shared numbers (numerics.fingerprint()) as this module's compiled code has them."""
+    return (ROOT_TOLERANCE_NM, ROOT_MAX_ITERATIONS, ZERO_SEARCH_LIMIT_NM, TINY,
+            P_THIN, P_THICK, P_MAXOV, P_FALLOFF, P_K, P_C, P_MINL, P_PCODE, P_KP, P_LS,
+            P_SIGMA, P_LSCALE, P_OFFSET, P_DX, P_FTOL, P_MINFB, P_DT, C_XV, S_N, S_L,
+            S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT)
+
+
+def _flush_stale_cache() -> bool:
+    """Flush the on-disk cache of every kernel here if it was compiled against other
+    shared numbers than numerics' (True when it was); before anything else compiles."""
+    if _frozen() == fingerprint():
+        return False
+    for obj in list(globals().values()):
+        cache = getattr(obj, "_cache", None)
+        if cache is not None and hasattr(cache, "flush"):
+            cache.flush()
+    return True
+
+
+CACHE_WAS_STALE = _flush_stale_cache()
 
 #: step_one is compiled for exactly these argument types (state, constants, f_act,
 #: cmd_length): Python ints and numpy scalars convert, anything else raises TypeError
 #: in the dispatcher instead of compiling a new specialisation.
-STEP_ONE_SIGNATURE = types.Tuple((types.int64,) + (types.float64,) * 8)(
+STEP_ONE_SIGNATURE = types.Tuple((types.int64,) + (types.float64,) * 9)(
     types.float64[:, ::1], types.float64[:, ::1], types.float64, types.float64)
 try:
     step_one = njit(STEP_ONE_SIGNATURE, cache=True, fastmath=False, error_model="numpy",
@@ -611,17 +648,17 @@ def step_cells(S, C, fa, cmd, S_out, out):
         c = C[i]
         fb0, D0 = _sums(s, c)
         dst = S_out[i, S_N:]
-        L_new, st = _cell_step(s[S_N:], c, s[0], fb0, D0, fa[i], cmd[i], work[:nb],
+        L_new, st = _cell_step(s[S_N:], c, s[S_L], fb0, D0, fa[i], cmd[i], work[:nb],
                                work[nb:2 * nb], dst)
         if st != OK:
             return i
         fb, D = _outputs(dst, c, L_new, cmd[i], out[i])
-        S_out[i, 0] = L_new
-        S_out[i, 1] = cmd[i]
-        S_out[i, 2] = fa[i]
-        S_out[i, _S_FB] = fb
-        S_out[i, _S_D] = D
-        S_out[i, _S_OK] = 1.0
+        S_out[i, S_L] = L_new
+        S_out[i, S_LCMD] = cmd[i]
+        S_out[i, S_FACT] = fa[i]
+        S_out[i, S_FB] = fb
+        S_out[i, S_D] = D
+        S_out[i, S_OK] = 1.0
     return -1
 
 
@@ -647,7 +684,7 @@ def run_cells(S, C, fa, cmd, out):
         fb, D = _sums(s, c)
         for j in range(nb):
             cur[j] = s[S_N + j]
-        L = s[0]
+        L = s[S_L]
         for k in range(T):
             L, st = _cell_step(cur, c, L, fb, D, fa[k, i], cmd[k, i], w1, w2, nxt)
             if st != OK:
@@ -656,11 +693,11 @@ def run_cells(S, C, fa, cmd, out):
             cur, nxt = nxt, cur
         for j in range(nb):
             s[S_N + j] = cur[j]
-        s[0] = L
-        s[_S_FB] = fb
-        s[_S_D] = D
-        s[_S_OK] = 1.0
+        s[S_L] = L
+        s[S_FB] = fb
+        s[S_D] = D
+        s[S_OK] = 1.0
         if T > 0:
-            s[1] = cmd[T - 1, i]
-            s[2] = fa[T - 1, i]
+            s[S_LCMD] = cmd[T - 1, i]
+            s[S_FACT] = fa[T - 1, i]
     return -1

@@ -40,13 +40,14 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from . import validation as check
 from .force_control import (
     DEFAULT_ATOL_N_PER_M2,
     DEFAULT_RTOL,
     passive_slope_N_per_m2_per_nm,
     solve_increasing,
 )
-from .model import HalfSarcomere, ModelInputError
+from .model import HalfSarcomere
 from .params import HalfSarcomereParams, ParameterError, preset
 
 __all__ = [
@@ -323,14 +324,9 @@ class MuscleTendonUnit:
 
         Invalid input raises :class:`ModelInputError` and leaves the state untouched.
         """
-        try:
-            dt = float(dt_s)
-            fa = float(f_act)
-            Lm = float(mtu_length_m)
-        except (TypeError, ValueError):
-            raise ModelInputError("dt_s, f_act and mtu_length_m must be numbers") from None
-        if not (math.isfinite(Lm) and Lm > 0):
-            raise ModelInputError(f"mtu_length_m={mtu_length_m!r} must be a finite length > 0 m")
+        dt = check.time_step_s(dt_s)
+        fa = check.fraction(f_act, "f_act")
+        Lm = check.length(mtu_length_m, "mtu_length_m", unit="m")
         model, A, to_m = self.model, self.area_m2, self._nm_to_m
         tendon = self.tendon
         if tendon is None:
@@ -348,10 +344,6 @@ class MuscleTendonUnit:
                 tendon_slack=False, converged=True, n_trials=1)
             self._last = out
             return out
-        if not (math.isfinite(dt) and dt > 0):
-            raise ModelInputError(f"dt_s={dt_s!r} must be a finite time step > 0 s")
-        if not (0.0 <= fa <= 1.0):
-            raise ModelInputError(f"f_act={f_act!r} must be finite and in [0, 1]")
         saved = model.get_state()
         L = float(saved["hs_length_nm"][0])
         last = model.last

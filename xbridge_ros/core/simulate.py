@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .model import HalfSarcomereBatch
+from .model import HalfSarcomereBatch, ModelInputError
 from .params import HalfSarcomereParams
 
 #: Output series of :func:`simulate`, in column order, with their units.
@@ -51,7 +51,7 @@ def simulate(params: HalfSarcomereParams | list[HalfSarcomereParams] | str, dt_s
     if cmd.ndim == 1:
         cmd = cmd[:, None]
     if fa.shape[0] != cmd.shape[0]:
-        raise ValueError(
+        raise ModelInputError(
             f"f_act has {fa.shape[0]} steps but cmd_length_nm has {cmd.shape[0]}")
     T = fa.shape[0]
     n_cells = max(fa.shape[1], cmd.shape[1])
@@ -59,7 +59,7 @@ def simulate(params: HalfSarcomereParams | list[HalfSarcomereParams] | str, dt_s
     cmd = np.broadcast_to(cmd, (T, n_cells))
     if model is None:
         if T == 0:
-            raise ValueError("a protocol needs at least one step")
+            raise ModelInputError("a protocol needs at least one step")
         if initial_length_nm is None:
             initial_length_nm = cmd[0]
         if isinstance(params, list):

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from . import validation as check
 from .model import HalfSarcomereBatch, ModelInputError
 from .params import HalfSarcomereParams, ParameterError, preset
 
@@ -393,14 +394,7 @@ class SpindleBatch:
         return self._last
 
     def _muscle_lengths(self, value: Any, name: str) -> np.ndarray:
-        try:
-            v = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ModelInputError(f"{name}={value!r} is not a number") from None
-        v = np.full(self.n_spindles, float(v)) if v.ndim == 0 else v.reshape(-1).copy()
-        if v.shape != (self.n_spindles,):
-            raise ModelInputError(f"{name} has {v.size} values, the batch has "
-                                  f"{self.n_spindles} spindles")
+        v = check.vector(value, name, self.n_spindles, what="spindles")
         if not np.all(np.isfinite(v)):
             raise ModelInputError(f"{name}={value!r} must be finite")
         return v
@@ -429,10 +423,7 @@ class SpindleBatch:
     # ------------------------------------------------------------------- step
     def _gamma(self, value: Any, name: str) -> np.ndarray:
         v = self._muscle_lengths(value, name)
-        bad = ~((v >= 0.0) & (v <= 1.0))
-        if np.any(bad):
-            i = int(np.argmax(bad))
-            raise ModelInputError(f"{name}={v[i]!r} (spindle {i}) must be in [0, 1]")
+        check.check_fractions(v, name, what="spindle")
         return v
 
     def step(self, dt_s: float, length_nm: float | Sequence[float],
@@ -569,8 +560,7 @@ class Spindle:
         """Advance by dt_s (s): muscle half-sarcomere length (nm), fusimotor drives (0..1)."""
         for name, value in (("length_nm", length_nm), ("gamma_dynamic", gamma_dynamic),
                             ("gamma_static", gamma_static)):
-            if np.ndim(value) != 0:
-                raise ModelInputError(f"{name}={value!r} must be a scalar")
+            check.scalar(value, name)
         return self._batch.step(dt_s, length_nm, gamma_dynamic, gamma_static).spindle(0)
 
     def settle(self, duration_s: float = 3.0, dt_s: float = 1e-3,
