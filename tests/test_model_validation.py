@@ -132,7 +132,19 @@ def test_backends_share_one_interface(backend):
     assert res["slack"].dtype == bool
     # a multi-cell backend has no single-cell fast path
     impl.prepare_step_one(1e-3)
-    assert impl.step_one(1e-3, 1.0, 1150.0) is None
+    assert impl.fast_calls == {}
+    one = backends.make_backend(backend, backends.CellConstants([preset("thesis")]))
+    one.load(n[:1], np.full(1, 1160.0), np.full(1, 1160.0), np.zeros(1))
+    one.prepare_step_one(1e-3)
+    if backend == "numba":  # one kernel call, in place
+        r = one.fast_calls[1e-3](1.0, 1155.0)
+        assert r[0] == numerics.OK and r[6] == 1155.0 and one.L[0] == 1155.0
+        assert r[9] == 1e-3
+        assert one.fast_calls[1e-3](1.5, 1155.0)[0] == numerics.BAD_INPUT
+        one.step(1e-3, np.ones(1), np.full(1, 1150.0))  # a new S: the fast call is gone
+        assert one.fast_calls == {}
+    else:
+        assert one.fast_calls == {}
 
 
 @pytest.mark.parametrize("backend", ["numpy", pytest.param("numba", marks=needs_numba)])

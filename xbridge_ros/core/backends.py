@@ -16,9 +16,10 @@ new one with :meth:`load`) and implements
 * ``step(dt, f_act, cmd) -> dict`` of (N,) arrays keyed by
   :data:`~xbridge_ros.core.numerics.OUT_NAMES`;
 * ``run(dt, f_act, cmd) -> dict`` of (T, N) arrays, exactly the same steps;
-* ``step_one(dt_s, f_act, cmd) -> tuple | None``: the unvalidated single-cell fast
-  path (the numba kernel's output tuple, or None: take the validated path), made
-  available for a dt by ``prepare_step_one(dt)`` after a validated step with it.
+* ``fast_calls``: a dict dt -> ``call(f_act, cmd) -> tuple``, the unvalidated
+  single-cell fast path (the numba kernel's output tuple, status first; anything but
+  status 0, or a TypeError, means: take the validated path), filled for a dt by
+  ``prepare_step_one(dt)`` after a validated step with it; empty for numpy.
 
 Both leave their state untouched when they raise. The per-cell constants and the
 numpy physics the batch's public methods use (overlap, passive force, the
@@ -28,6 +29,7 @@ Units: lengths nm, time s, force as stress N m^-2, rates s^-1.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -172,6 +174,7 @@ class NumpyBackend:
 
     def __init__(self, cells: CellConstants) -> None:
         self.cells = cells
+        self.fast_calls: dict[float, Callable[[Any, Any], tuple]] = {}  # none
 
     def load(self, n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray, f_act: np.ndarray) -> None:
         """Install a state (copied)."""
@@ -182,9 +185,6 @@ class NumpyBackend:
 
     def prepare_step_one(self, dt: float) -> None:
         """No fast path here: every single-cell step takes the validated path."""
-
-    def step_one(self, dt_s: Any, f_act: Any, cmd_length_nm: Any) -> None:
-        return None
 
     def step(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> dict[str, np.ndarray]:
         cl = self.cells
@@ -342,9 +342,20 @@ class NumbaBackend:
 
         self.cells = cells
         self._kern = kernels
-        self._step_kernel = kernels.step_one
         self._C_cache: dict[float, np.ndarray] = {}
-        self._fast: dict[float, np.ndarray] = {}  # dt -> C, for step_one
+        #: dt -> partial(kernels.step_one, S, C): a C-level call, no Python frame
+        self.fast_calls: dict[float, Callable[[Any, Any], tuple]] = {}
+        self._S: np.ndarray = np.zeros((0, 0))
+
+    @property
+    def S(self) -> np.ndarray:
+        """The packed state (see numerics); a new array after a batch step."""
+        return self._S
+
+    @S.setter
+    def S(self, value: np.ndarray) -> None:
+        self._S = value
+        self.fast_calls.clear()  # they hold the previous S
 
     # the state: views into S
     @property
@@ -379,25 +390,16 @@ class NumbaBackend:
         return C
 
     def prepare_step_one(self, dt: float) -> None:
-        """Make :meth:`step_one` available for this (validated) dt (one-cell batches)."""
-        if self.cells.n_cells == 1 and dt not in self._fast:
-            if len(self._fast) > _CACHE_SIZE:
-                self._fast.clear()
-            self._fast[dt] = self.constants(dt)
-
-    def step_one(self, dt_s: Any, f_act: Any, cmd_length_nm: Any) -> tuple | None:
-        """One kernel call for a prepared dt and numbers in range: the kernel's tuple
-        (status, force, force_active, force_passive, f_bound, f_overlap, hs_length,
-        f_act, cmd_length, dt_s), the state advanced; else None, nothing changed."""
-        try:
-            C = self._fast[dt_s]
-        except (KeyError, TypeError):  # not prepared, or unhashable
-            return None
-        try:
-            r = self._step_kernel(self.S, C, f_act, cmd_length_nm)
-        except TypeError:  # types the compiled signature does not take
-            return None
-        return r if r[0] == 0 else None
+        """Offer the fast call for this (validated) dt (one-cell batches only): one kernel
+        call, :func:`kernels.step_one`, in place in S, returning (status, force,
+        force_active, force_passive, f_bound, f_overlap, hs_length, f_act, cmd_length,
+        dt_s); status != 0 or a TypeError (types the compiled signature does not take)
+        leave the state unchanged."""
+        if self.cells.n_cells == 1 and dt not in self.fast_calls:
+            if len(self.fast_calls) > _CACHE_SIZE:
+                self.fast_calls.clear()
+            self.fast_calls[dt] = functools.partial(self._kern.step_one, self._S,
+                                                    self.constants(dt))
 
     def step(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> dict[str, np.ndarray]:
         kern = self._kern

@@ -144,6 +144,8 @@ class StepResult:
 # __init__ (object.__new__ and the instance dict set at once: a third of the cost)
 _new_object = object.__new__
 _set_attr = object.__setattr__
+#: what step_single sees when there was no fast call to make
+_NOT_STEPPED = (-1,)
 
 
 @dataclass(frozen=True)
@@ -217,7 +219,7 @@ class HalfSarcomereBatch:
         self.x_nm = self._cells.x_nm
         self.dx_nm = self._cells.dx_nm
         self._impl = make_backend(resolve_backend(backend), self._cells)
-        self._step_one = self._impl.step_one  # the single-cell fast path (step_single)
+        self._fast_calls = self._impl.fast_calls  # dt -> the single-cell fast call
         if initial_length_nm is None:
             self._initial_length = np.array([p.optimal_length_nm for p in plist])
         else:
@@ -363,8 +365,11 @@ class HalfSarcomereBatch:
         a failed root search) the validating path. :class:`HalfSarcomere` steps
         through this.
         """
-        r = self._step_one(dt_s, f_act, cmd_length_nm)
-        if r is not None:
+        try:
+            r = self._fast_calls[dt_s](f_act, cmd_length_nm)
+        except (KeyError, TypeError):  # no fast call for dt_s, or types it does not take
+            r = _NOT_STEPPED
+        if r[0] == 0:
             self._time_s += r[9]
             self._steps += 1
             self._last = None
@@ -448,7 +453,9 @@ class HalfSarcomere:
     def __init__(self, params: HalfSarcomereParams | str = "thesis",
                  initial_length_nm: float | None = None, backend: str = "auto") -> None:
         self._batch = HalfSarcomereBatch(params, 1, initial_length_nm, backend=backend)
-        self._step_single = self._batch.step_single
+        # the hot path: hs.step is the batch's step_single itself (the method below says
+        # the same), which spares a Python call per step (~0.07 us of ~1.5)
+        self.step = self._batch.step_single
 
     @property
     def backend(self) -> str:
@@ -497,7 +504,7 @@ class HalfSarcomere:
 
     def step(self, dt_s: float, f_act: float, cmd_length_nm: float) -> StepResult:
         """Advance by dt_s (s) with activation f_act (0..1) and command length (nm)."""
-        return self._step_single(dt_s, f_act, cmd_length_nm)
+        return self._batch.step_single(dt_s, f_act, cmd_length_nm)
 
     def run(self, dt_s: float, f_act: Any, cmd_length_nm: Any) -> dict[str, np.ndarray]:
         """T steps at once (see :meth:`HalfSarcomereBatch.run`): arrays of shape (T,)."""
