@@ -32,8 +32,7 @@ construction: numpy code (the reference) or the numba-compiled kernels
 loop over cells and bins). Both classes take ``backend="auto"`` (numba when it is
 installed, else numpy; the environment variable ``XBRIDGE_ROS_BACKEND`` set to
 ``numpy`` or ``numba`` overrides what ``auto`` picks), ``"numpy"`` or ``"numba"``.
-The backends agree
-to rounding (about 1e-13 relative); each is bit-for-bit repeatable, and
+The backends agree to rounding (about 1e-13 relative); each is bit-for-bit repeatable, and
 :meth:`HalfSarcomereBatch.get_state` / :meth:`~HalfSarcomereBatch.set_state`
 continue bit-identically within a backend.
 """
