@@ -13,8 +13,8 @@ the books (time, step count, the last outputs) once, in its public ``step`` and
 A backend holds the state (``n``, ``L``, ``L_cmd``, ``f_act``: read them, install a
 new one with :meth:`load`) and implements
 
-* ``step(dt, f_act, cmd) -> dict`` of (N,) arrays keyed by
-  :data:`~xbridge_ros.core.numerics.OUT_NAMES`;
+* ``step(dt, f_act, cmd) -> tuple`` of (N,) arrays in the order of
+  :data:`~xbridge_ros.core.numerics.OUT_NAMES` (slack as bool);
 * ``run(dt, f_act, cmd) -> dict`` of (T, N) arrays, exactly the same steps;
 * ``fast_calls``: a dict dt -> ``call(f_act, cmd) -> tuple``, the unvalidated
   single-cell fast path (the numba kernel's output tuple, status first; anything but
@@ -144,13 +144,14 @@ class CellConstants:
             cached = self._kinetics_cache[dt] = (decay, gain)
         return cached
 
-    def outputs(self, n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray) -> dict[str, np.ndarray]:
-        """The step outputs (:data:`OUT_NAMES`) of distributions n at lengths L (nm)."""
+    def outputs(self, n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray
+                ) -> tuple[np.ndarray, ...]:
+        """The step outputs (in the order of :data:`OUT_NAMES`) of distributions n at
+        lengths L (nm) commanded to L_cmd."""
         active = self.K * _rowdot(n, self.xv)
         passive = self.passive_force(L)
-        return {"force": active + passive, "force_active": active, "force_passive": passive,
-                "f_bound": n.sum(axis=1), "f_overlap": self.overlap(L),
-                "hs_length": L.copy(), "slack": L != L_cmd}
+        return (active + passive, active, passive, n.sum(axis=1), self.overlap(L), L.copy(),
+                L != L_cmd)
 
     def force_if_moved(self, n: np.ndarray, L: np.ndarray, L_new: np.ndarray) -> np.ndarray:
         """Total force (N m^-2) of distributions n moved from L to L_new (nm), no kinetics."""
@@ -186,7 +187,7 @@ class NumpyBackend:
     def prepare_step_one(self, dt: float) -> None:
         """No fast path here: every single-cell step takes the validated path."""
 
-    def step(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> dict[str, np.ndarray]:
+    def step(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, ...]:
         cl = self.cells
         decay, gain = cl.kinetics(dt)
 
@@ -234,8 +235,8 @@ class NumpyBackend:
         try:
             for k in range(T):
                 r = self.step(dt, fa[k], cmd[k])
-                for key in OUT_NAMES:
-                    out[key][k] = r[key]
+                for j, key in enumerate(OUT_NAMES):
+                    out[key][k] = r[j]
         except BaseException:
             self.n, self.L, self.L_cmd, self.f_act = saved
             raise
@@ -401,7 +402,7 @@ class NumbaBackend:
             self.fast_calls[dt] = functools.partial(self._kern.step_one, self._S,
                                                     self.constants(dt))
 
-    def step(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> dict[str, np.ndarray]:
+    def step(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, ...]:
         kern = self._kern
         C = self.constants(dt)
         S_out = np.empty_like(self.S)
@@ -411,9 +412,7 @@ class NumbaBackend:
             raise ModelInputError(no_root_message(bad))
         self.S = S_out
         o = res.T.copy()
-        out = {key: o[j] for j, key in enumerate(OUT_NAMES)}
-        out["slack"] = o[OUT_NAMES.index("slack")] != 0
-        return out
+        return o[0], o[1], o[2], o[3], o[4], o[5], o[6] != 0  # OUT_NAMES
 
     def run(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> dict[str, np.ndarray]:
         kern = self._kern

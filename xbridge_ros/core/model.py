@@ -49,7 +49,7 @@ import numpy as np
 
 from . import validation as check
 from .backends import CellConstants, make_backend
-from .numerics import ROOT_TOLERANCE_NM  # noqa: F401  (re-exported)
+from .numerics import OUT_NAMES, ROOT_TOLERANCE_NM  # noqa: F401  (re-exported)
 from .params import HalfSarcomereParams, ParameterError, preset
 from .validation import ModelInputError
 
@@ -419,17 +419,17 @@ class HalfSarcomereBatch:
         out["t"] = np.add.accumulate(steps)[1:]  # sequential, as time_s += dt each step
         self._time_s = float(out["t"][-1])
         self._steps += T
-        self._last = self._result({key: out[key][-1].copy() for key in res},
+        self._last = self._result(tuple(out[key][-1].copy() for key in OUT_NAMES),
                                   cmd[-1].copy(), fa[-1].copy())
         return out
 
-    def _result(self, out: dict[str, np.ndarray], cmd: np.ndarray, fa: np.ndarray
+    def _result(self, out: tuple[np.ndarray, ...], cmd: np.ndarray, fa: np.ndarray
                 ) -> BatchStepResult:
+        """The BatchStepResult of backend outputs (in the order of OUT_NAMES)."""
+        F, Fa, Fp, fb, fo, L, slack = out
         return BatchStepResult(
-            time_s=self._time_s, force=out["force"], force_active=out["force_active"],
-            force_passive=out["force_passive"], f_bound=out["f_bound"],
-            f_overlap=out["f_overlap"], hs_length=out["hs_length"], cmd_length=cmd,
-            f_act=fa, slack=out["slack"])
+            time_s=self._time_s, force=F, force_active=Fa, force_passive=Fp, f_bound=fb,
+            f_overlap=fo, hs_length=L, cmd_length=cmd, f_act=fa, slack=slack)
 
 
 class HalfSarcomere:

@@ -37,7 +37,7 @@ P_THIN, P_THICK, P_MAXOV, P_FALLOFF, P_K, P_C, P_MINL, P_PCODE = 0, 1, 2, 3, 4, 
 P_KP, P_LS, P_SIGMA, P_LSCALE, P_OFFSET, P_DX = 8, 9, 10, 11, 12, 13
 P_FTOL, P_MINFB, P_DT = 14, 15, 16  # force tolerance, slack_min_bound_fraction, dt (s)
 #: where x + x_ps starts in a constants row (then decay, then gain, nb values each)
-C_XV = 17
+C_XV = 24  # (a multiple of 8: the per-bin arrays start 64-byte aligned in a row)
 #: where n starts in a state row; before it: L, L_cmd, f_act, sum n, sum n (x + x_ps), cached
 S_N = 6
 S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK = 0, 1, 2, 3, 4, 5

@@ -40,7 +40,10 @@ def number(value: Any, name: str, allow_bool: bool = True) -> float:
 
 def time_step_s(value: Any, name: str = "dt_s") -> float:
     """A finite time step > 0 s, as a float."""
-    dt = number(value, name)
+    try:
+        dt = float(value)
+    except (TypeError, ValueError):
+        raise ModelInputError(f"{name}={value!r} is not a number") from None
     if not (math.isfinite(dt) and dt > 0):
         raise ModelInputError(f"{name}={value!r} must be a finite time step > 0 s")
     return dt
