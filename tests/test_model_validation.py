@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -184,6 +186,13 @@ def test_kernel_cache_compiled_against_other_numerics_is_flushed(monkeypatch):
     monkeypatch.setattr(kernels, "fingerprint", lambda: numerics.fingerprint()[:-1] + (99,))
     assert kernels._flush_stale_cache() is True
     assert sorted(flushed) == sorted(dispatchers)
+    # at import the check runs after every kernel exists and before step_one compiles
+    src = Path(kernels.__file__).read_text()
+    check_at = src.index("CACHE_WAS_STALE = _flush_stale_cache()")
+    assert max(src.rindex("@_jit"), src.rindex("@_inline"),
+               src.index("step_one = _jit(_step_one)")) < check_at
+    assert check_at < src.index("step_one.compile(STEP_ONE_SIGNATURE)")
+    assert "njit(" not in src[src.index("def _inline"):check_at].replace("njit(cache", "")
 
 
 def test_the_constants_array_is_packed_once_for_both_layouts():

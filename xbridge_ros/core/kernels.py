@@ -619,21 +619,6 @@ def _flush_stale_cache() -> bool:
     return True
 
 
-CACHE_WAS_STALE = _flush_stale_cache()
-
-#: step_one is compiled for exactly these argument types (state, constants, f_act,
-#: cmd_length): Python ints and numpy scalars convert, anything else raises TypeError
-#: in the dispatcher instead of compiling a new specialisation.
-STEP_ONE_SIGNATURE = types.Tuple((types.int64,) + (types.float64,) * 9)(
-    types.float64[:, ::1], types.float64[:, ::1], types.float64, types.float64)
-try:
-    step_one = njit(STEP_ONE_SIGNATURE, cache=True, fastmath=False, error_model="numpy",
-                    nogil=True)(_step_one)
-except RuntimeError:  # pragma: no cover - no cache directory
-    step_one = njit(STEP_ONE_SIGNATURE, cache=False, fastmath=False, error_model="numpy",
-                    nogil=True)(_step_one)
-
-
 @_jit
 def step_cells(S, C, fa, cmd, S_out, out):
     """One step of every cell from S into S_out (same shape), outputs into out (N, N_OUT).
@@ -701,3 +686,17 @@ def run_cells(S, C, fa, cmd, out):
             s[S_LCMD] = cmd[T - 1, i]
             s[S_FACT] = fa[T - 1, i]
     return -1
+
+
+# ----------------------------------------------------------- after every kernel
+#: step_one is compiled for exactly these argument types (state, constants, f_act,
+#: cmd_length): Python ints and numpy scalars convert, anything else raises TypeError
+#: in the dispatcher instead of compiling a new specialisation.
+STEP_ONE_SIGNATURE = types.Tuple((types.int64,) + (types.float64,) * 9)(
+    types.float64[:, ::1], types.float64[:, ::1], types.float64, types.float64)
+step_one = _jit(_step_one)
+# the stale-cache check runs once every dispatcher exists (they compile lazily, so
+# none has loaded its cache yet), before step_one compiles for its one signature
+CACHE_WAS_STALE = _flush_stale_cache()
+step_one.compile(STEP_ONE_SIGNATURE)
+step_one.disable_compile()
