@@ -134,19 +134,21 @@ def test_backends_share_one_interface(backend):
     assert res["slack"].dtype == bool
     # a multi-cell backend has no single-cell fast path
     impl.prepare_step_one(1e-3)
-    assert impl.fast_calls == {}
+    assert impl.step_one(1e-3, 1.0, 1150.0) == backends.NOT_STEPPED
     one = backends.make_backend(backend, backends.CellConstants([preset("thesis")]))
     one.load(n[:1], np.full(1, 1160.0), np.full(1, 1160.0), np.zeros(1))
+    assert one.step_one(1e-3, 1.0, 1155.0) == backends.NOT_STEPPED  # not prepared
     one.prepare_step_one(1e-3)
+    r = one.step_one(1e-3, 1.0, 1155.0)
     if backend == "numba":  # one kernel call, in place
-        r = one.fast_calls[1e-3](1.0, 1155.0)
         assert r[0] == numerics.OK and r[6] == 1155.0 and one.L[0] == 1155.0
         assert r[9] == 1e-3
-        assert one.fast_calls[1e-3](1.5, 1155.0)[0] == numerics.BAD_INPUT
-        one.step(1e-3, np.ones(1), np.full(1, 1150.0))  # a new S: the fast call is gone
-        assert one.fast_calls == {}
+        assert one.step_one(1e-3, 1.5, 1155.0)[0] == numerics.BAD_INPUT
+        assert one.step_one(1e-3, "x", 1155.0) == backends.NOT_STEPPED
+        assert one.step_one([1e-3], 1.0, 1155.0) == backends.NOT_STEPPED
+        assert one.L[0] == 1155.0
     else:
-        assert one.fast_calls == {}
+        assert r == backends.NOT_STEPPED and one.L[0] == 1160.0
 
 
 @pytest.mark.parametrize("backend", ["numpy", pytest.param("numba", marks=needs_numba)])

@@ -16,10 +16,10 @@ new one with :meth:`load`) and implements
 * ``step(dt, f_act, cmd) -> tuple`` of (N,) arrays in the order of
   :data:`~xbridge_ros.core.numerics.OUT_NAMES` (slack as bool);
 * ``run(dt, f_act, cmd) -> dict`` of (T, N) arrays, exactly the same steps;
-* ``fast_calls``: a dict dt -> ``call(f_act, cmd) -> tuple``, the unvalidated
-  single-cell fast path (the numba kernel's output tuple, status first; anything but
-  status 0, or a TypeError, means: take the validated path), filled for a dt by
-  ``prepare_step_one(dt)`` after a validated step with it; empty for numpy.
+* ``step_one(dt_s, f_act, cmd) -> tuple``: the unvalidated single-cell fast path,
+  the numba kernel's output tuple (status first; status 0: the state has moved on,
+  anything else: nothing changed, take the validated path), available for a dt once
+  ``prepare_step_one(dt)`` has run after a validated step with it; numpy: never.
 
 Both leave their state untouched when they raise. The per-cell constants and the
 numpy physics the batch's public methods use (overlap, passive force, the
@@ -29,7 +29,6 @@ Units: lengths nm, time s, force as stress N m^-2, rates s^-1.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -57,6 +56,8 @@ from .validation import ModelInputError
 __all__ = ["BACKEND_CLASSES", "CellConstants", "NumbaBackend", "NumpyBackend", "make_backend"]
 
 _CACHE_SIZE = 16  # dt values whose constants are kept
+#: what step_one returns when it did not step (status -1)
+NOT_STEPPED = (-1,)
 
 
 class CellConstants:
@@ -175,7 +176,6 @@ class NumpyBackend:
 
     def __init__(self, cells: CellConstants) -> None:
         self.cells = cells
-        self.fast_calls: dict[float, Callable[[Any, Any], tuple]] = {}  # none
 
     def load(self, n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray, f_act: np.ndarray) -> None:
         """Install a state (copied)."""
@@ -186,6 +186,9 @@ class NumpyBackend:
 
     def prepare_step_one(self, dt: float) -> None:
         """No fast path here: every single-cell step takes the validated path."""
+
+    def step_one(self, dt_s: Any, f_act: Any, cmd_length_nm: Any) -> tuple:
+        return NOT_STEPPED
 
     def step(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, ...]:
         cl = self.cells
@@ -343,20 +346,10 @@ class NumbaBackend:
 
         self.cells = cells
         self._kern = kernels
+        self._kernel_step_one = kernels.step_one
         self._C_cache: dict[float, np.ndarray] = {}
-        #: dt -> partial(kernels.step_one, S, C): a C-level call, no Python frame
-        self.fast_calls: dict[float, Callable[[Any, Any], tuple]] = {}
-        self._S: np.ndarray = np.zeros((0, 0))
-
-    @property
-    def S(self) -> np.ndarray:
-        """The packed state (see numerics); a new array after a batch step."""
-        return self._S
-
-    @S.setter
-    def S(self, value: np.ndarray) -> None:
-        self._S = value
-        self.fast_calls.clear()  # they hold the previous S
+        self._fast: dict[float, np.ndarray] = {}  # dt -> C, the dts step_one takes
+        self.S = np.zeros((0, 0))  # the packed state (numerics), set by load
 
     # the state: views into S
     @property
@@ -391,16 +384,25 @@ class NumbaBackend:
         return C
 
     def prepare_step_one(self, dt: float) -> None:
-        """Offer the fast call for this (validated) dt (one-cell batches only): one kernel
-        call, :func:`kernels.step_one`, in place in S, returning (status, force,
+        """Make :meth:`step_one` take this (validated) dt (one-cell batches only)."""
+        if self.cells.n_cells == 1 and dt not in self._fast:
+            if len(self._fast) > _CACHE_SIZE:
+                self._fast.clear()
+            self._fast[dt] = self.constants(dt)
+
+    def step_one(self, dt_s: Any, f_act: Any, cmd_length_nm: Any) -> tuple:
+        """One call of :func:`kernels.step_one`, in place in S: (status, force,
         force_active, force_passive, f_bound, f_overlap, hs_length, f_act, cmd_length,
-        dt_s); status != 0 or a TypeError (types the compiled signature does not take)
-        leave the state unchanged."""
-        if self.cells.n_cells == 1 and dt not in self.fast_calls:
-            if len(self.fast_calls) > _CACHE_SIZE:
-                self.fast_calls.clear()
-            self.fast_calls[dt] = functools.partial(self._kern.step_one, self._S,
-                                                    self.constants(dt))
+        dt_s). A dt not prepared, or types the compiled signature does not take, give
+        :data:`NOT_STEPPED`; a status other than 0 leaves the state unchanged too."""
+        try:
+            C = self._fast[dt_s]
+        except (KeyError, TypeError):  # not prepared, or unhashable
+            return NOT_STEPPED
+        try:
+            return self._kernel_step_one(self.S, C, f_act, cmd_length_nm)
+        except TypeError:
+            return NOT_STEPPED
 
     def step(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, ...]:
         kern = self._kern

@@ -143,8 +143,6 @@ class StepResult:
 # __init__ (object.__new__ and the instance dict set at once: a third of the cost)
 _new_object = object.__new__
 _set_attr = object.__setattr__
-#: what step_single sees when there was no fast call to make
-_NOT_STEPPED = (-1,)
 
 
 @dataclass(frozen=True)
@@ -218,7 +216,7 @@ class HalfSarcomereBatch:
         self.x_nm = self._cells.x_nm
         self.dx_nm = self._cells.dx_nm
         self._impl = make_backend(resolve_backend(backend), self._cells)
-        self._fast_calls = self._impl.fast_calls  # dt -> the single-cell fast call
+        self._step_one = self._impl.step_one  # the single-cell fast path (step_single)
         if initial_length_nm is None:
             self._initial_length = np.array([p.optimal_length_nm for p in plist])
         else:
@@ -364,10 +362,7 @@ class HalfSarcomereBatch:
         a failed root search) the validating path. :class:`HalfSarcomere` steps
         through this.
         """
-        try:
-            r = self._fast_calls[dt_s](f_act, cmd_length_nm)
-        except (KeyError, TypeError):  # no fast call for dt_s, or types it does not take
-            r = _NOT_STEPPED
+        r = self._step_one(dt_s, f_act, cmd_length_nm)
         if r[0] == 0:
             self._time_s += r[9]
             self._steps += 1
