@@ -163,6 +163,26 @@ def _meta_float(meta: dict[str, str], key: str) -> float:
     return value
 
 
+#: The slack settings added to the model after the first recordings were made; a recorded
+#: parameter set without them ran without them (0: no force tolerance, no unloaded rule).
+_LEGACY_SLACK = {"force_tolerance_N_per_m2": 0.0, "slack_min_bound_fraction": 0.0}
+
+
+def _legacy_slack(data: object) -> object:
+    """``data`` (recorded JSON) with every half-sarcomere parameter set that lacks the
+    slack settings of :data:`_LEGACY_SLACK` given them as 0, so that a recording made
+    before they existed replays as it ran (nested sets too: the spindle's fibres)."""
+    if isinstance(data, dict):
+        out = {k: _legacy_slack(v) for k, v in data.items()}
+        if "dx_nm" in out and "x_min_nm" in out:
+            for key, value in _LEGACY_SLACK.items():
+                out.setdefault(key, value)
+        return out
+    if isinstance(data, list):
+        return [_legacy_slack(v) for v in data]
+    return data
+
+
 def _meta_json(meta: dict[str, str], key: str, default: object = ...) -> object:
     if key not in meta:
         if default is not ...:
@@ -185,16 +205,16 @@ def run_info(rec: Recording) -> RunInfo:
         raise ReplayError(f"{rec.path}: unsupported recording format {meta.get('format')!r} "
                           f"(this xbridge_ros {__version__} reads {FORMAT})")
     try:
-        params = HalfSarcomereParams.from_json(meta["params_json"])
+        params = HalfSarcomereParams.from_dict(_legacy_slack(json.loads(meta["params_json"])))
     except KeyError:
         raise ReplayError(f"metadata {METADATA_NAME!r} lacks 'params_json'") from None
-    except (ParameterError, ValueError, TypeError) as exc:
+    except (ParameterError, ValueError, TypeError, AttributeError) as exc:
         raise ReplayError(f"metadata params_json: {exc}") from None
     fields = _meta_json(meta, "applied_fields")
     if not (isinstance(fields, list) and all(isinstance(f, str) for f in fields)):
         raise ReplayError("metadata applied_fields must be a JSON list of names")
     if "driver_config_json" in meta:
-        cfg_data = _meta_json(meta, "driver_config_json")
+        cfg_data = _legacy_slack(_meta_json(meta, "driver_config_json"))
         try:
             if not isinstance(cfg_data, dict):
                 raise ParameterError("not a JSON object")
@@ -270,7 +290,7 @@ def _muscles(meta: dict[str, str], fields: list[str]) -> tuple[RecordedMuscle, .
     for m in data:
         try:
             name = str(m["name"])
-            cfg = DriverConfig.from_dict(m["driver_config"])
+            cfg = DriverConfig.from_dict(_legacy_slack(m["driver_config"]))
             commands = [str(c) for c in m["commands"]]
         except (KeyError, TypeError, ValueError, ParameterError) as exc:
             raise ReplayError(f"metadata muscles_json: {exc!r}") from None
