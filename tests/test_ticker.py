@@ -108,3 +108,40 @@ def test_cancel_from_the_callback_and_bad_period() -> None:
     assert t.error is None
     with pytest.raises(ValueError):
         WallTicker(0, lambda: None, threading.Lock())
+
+
+def test_a_shorter_period_takes_effect_during_a_long_sleep() -> None:
+    """0.1 Hz -> 1 kHz while the thread sleeps towards the old 10 s deadline: the next
+    tick comes at once (not after the rest of the old period), then ticks follow at the
+    new rate on a grid that continues from there."""
+    stamps: list[int] = []
+    t = WallTicker(5_000_000, lambda: stamps.append(time.monotonic_ns()), threading.Lock())
+    t.start()
+    _wait(lambda: len(stamps) >= 3)
+    t.timer_period_ns = 10_000_000_000  # 0.1 Hz: the next tick 10 s after the last one
+    time.sleep(0.3)
+    n = len(stamps)
+    assert n <= 4  # at most the tick that was already due
+    changed = time.monotonic_ns()
+    t.timer_period_ns = 1_000_000  # 1 kHz
+    _wait(lambda: len(stamps) >= n + 200, timeout_s=5.0)
+    t.cancel()
+    first_ms = (stamps[n] - changed) / 1e6
+    assert first_ms < 50.0  # at once (the old code slept ~9.7 s more)
+    span_ms = (stamps[n + 199] - stamps[n]) / 1e6
+    assert 199 * 1.0 - 0.5 <= span_ms <= 199 * 1.0 * 1.5  # the new rate, no lasting lag
+
+
+def test_a_longer_period_also_applies_to_the_current_sleep() -> None:
+    stamps: list[int] = []
+    t = WallTicker(20_000_000, lambda: stamps.append(time.monotonic_ns()), threading.Lock())
+    t.start()
+    _wait(lambda: len(stamps) >= 2)
+    t.timer_period_ns = 400_000_000
+    n = len(stamps)
+    time.sleep(0.3)
+    assert len(stamps) <= n + 1  # not the old 20 ms ticks
+    _wait(lambda: len(stamps) >= n + 2, timeout_s=3.0)
+    t.cancel()
+    with pytest.raises(ValueError):
+        t.timer_period_ns = 0

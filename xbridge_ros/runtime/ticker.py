@@ -11,6 +11,12 @@ Deadlines lie on the grid ``start + k * period_ns``. A tick that wakes more than
 period late does not fire the missed ticks; the ticks after it stay on the grid (the
 owner's step schedule, which reads its own clock, makes up the model time). Keeping the
 grid's phase matters: the muscle node places its step boundaries midway between ticks.
+
+A new :attr:`WallTicker.timer_period_ns` takes effect at once, also in the middle of a
+long sleep: the next deadline becomes the last tick's deadline plus the new period (fired
+at once if that is already past), and the grid continues from there. (Before, a sleep
+towards an old 10 s deadline ran to its end: raising the rate from 0.1 Hz to 1 kHz
+stalled the output for the rest of the old period.)
 """
 
 from __future__ import annotations
@@ -26,6 +32,11 @@ from collections.abc import Callable
 #: Longest single sleep, s: bounds how long :meth:`WallTicker.cancel` waits for the
 #: thread at slow tick rates.
 MAX_SLEEP_S = 0.05
+#: Sleeps longer than this (s) wait on an event that a period change sets, so that the
+#: change is seen at once; shorter ones use ``time.sleep`` (the 1 kHz hot path: about
+#: 8 us of CPU cheaper per tick than ``Event.wait`` and as precise), so a change made
+#: during one is seen within this long at most.
+WAKEABLE_SLEEP_S = 0.002
 #: Timer slack of the tick thread, ns (Linux ``PR_SET_TIMERSLACK``; the default of 50 us
 #: lets every sleep overshoot by up to that much). Set from the environment variable
 #: ``XBRIDGE_ROS_TIMER_SLACK_NS`` if given.
@@ -50,7 +61,8 @@ class WallTicker:
 
     Args:
         period_ns: tick period, ns (> 0); :attr:`timer_period_ns` may be changed while
-            running (takes effect from the next deadline).
+            running (takes effect at once: the next tick is due one new period after the
+            last one, see the module docstring).
         callback: the tick; runs with ``lock`` held.
         lock: shared with the owner's other callbacks (a ``threading.Lock``/``RLock``).
         on_error: called with the exception if ``callback`` raises; ticking then stops
@@ -64,8 +76,8 @@ class WallTicker:
                  name: str = "tick") -> None:
         if int(period_ns) <= 0:
             raise ValueError(f"period_ns={period_ns} must be > 0")
-        #: Tick period, ns (the attribute name of rclpy's Timer, so owners treat both alike).
-        self.timer_period_ns = int(period_ns)
+        self._period_ns = int(period_ns)
+        self._changed = threading.Event()  # set by the timer_period_ns setter
         self._callback = callback
         self._lock = lock
         self._on_error = on_error
@@ -75,6 +87,19 @@ class WallTicker:
         self.error: BaseException | None = None
         #: Ticks fired so far.
         self.ticks = 0
+
+    @property
+    def timer_period_ns(self) -> int:
+        """Tick period, ns (the attribute name of rclpy's Timer, so owners treat both alike).
+        Setting it (> 0) takes effect at once, also during a sleep."""
+        return self._period_ns
+
+    @timer_period_ns.setter
+    def timer_period_ns(self, period_ns: int) -> None:
+        if int(period_ns) <= 0:
+            raise ValueError(f"period_ns={period_ns} must be > 0")
+        self._period_ns = int(period_ns)
+        self._changed.set()
 
     @property
     def running(self) -> bool:
@@ -99,19 +124,32 @@ class WallTicker:
 
     def _run(self) -> None:
         set_thread_timer_slack(TIMER_SLACK_NS)
-        mono, sleep, stop = time.monotonic_ns, time.sleep, self._stop
-        deadline = mono()
+        mono, sleep, stop, changed = time.monotonic_ns, time.sleep, self._stop, self._changed
+        wakeable_ns = int(WAKEABLE_SLEEP_S * 1e9)
+        last = mono()  # deadline of the last tick (the grid's origin at start)
         while not stop.is_set():
-            period = self.timer_period_ns
-            deadline += period
+            changed.clear()
+            period = self._period_ns
+            deadline = last + period
             now = mono()
             if now - deadline > period:  # over a period late: skip the missed ticks
                 deadline += (now - deadline) // period * period
             while (delay := deadline - now) > 0:
-                sleep(min(delay * 1e-9, MAX_SLEEP_S))
+                if delay > wakeable_ns:
+                    # wakes early when the period changes
+                    changed.wait(min(delay * 1e-9, MAX_SLEEP_S))
+                else:
+                    sleep(delay * 1e-9)
                 if stop.is_set():
                     return
                 now = mono()
+                if self._period_ns != period:  # a new period: due one of it after `last`
+                    changed.clear()
+                    period = self._period_ns
+                    deadline = last + period
+                    if now - deadline > period:
+                        deadline += (now - deadline) // period * period
+            last = deadline
             try:
                 with self._lock:
                     if stop.is_set():
