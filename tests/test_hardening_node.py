@@ -82,3 +82,93 @@ def test_raising_publish_rate_takes_effect_at_once_without_skipping(ros_context,
         node.close()
         spinner.executor.remove_node(node)
         node.destroy_node()
+
+
+def _read_until(proc, pattern: str, lines: list[str], timeout_s: float) -> str:
+    import re
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        line = proc.stderr.readline()
+        if not line:
+            break
+        lines.append(line)
+        if re.search(pattern, line):
+            return line
+    raise AssertionError(f"no {pattern!r} in:\n{''.join(lines)}")
+
+
+@pytest.mark.ros
+def test_a_full_disk_stops_the_recording_not_the_node(ros_context, spinner, tmp_path) -> None:
+    """Two muscle_node processes record onto 300 kB tmpfs disks, one by record_path, one by
+    the ~/record service (into its working directory). When the disk is full each prints
+    one error line and keeps running (before: OSError [Errno 28] reached the tick thread,
+    exit 1 with a traceback); the files read back up to their last complete chunk; a
+    second ~/record on the full disk is refused with one line; SIGINT exits 0."""
+    import signal
+    import subprocess
+
+    from conftest import installed_executable
+    from std_srvs.srv import SetBool
+    from test_hardening_recording import small_disk
+
+    from xbridge_ros.recording import read_recording
+
+    exe = installed_executable("muscle_node")
+    with small_disk(tmp_path / "a") as disk_a, small_disk(tmp_path / "b") as disk_b:
+        procs = {
+            "path": subprocess.Popen(
+                [exe, "--ros-args", "-r", "__ns:=/full_a", "-p", "initial_activation:=1.0",
+                 "-p", f"record_path:={disk_a / 'run.mcap'}"],
+                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True),
+            "service": subprocess.Popen(
+                [exe, "--ros-args", "-r", "__ns:=/full_b", "-p", "initial_activation:=1.0"],
+                cwd=disk_b, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True),
+        }
+        logs: dict[str, list[str]] = {k: [] for k in procs}
+        from rclpy.node import Node
+        client_node = Node("full_disk_client", context=ros_context)
+        client = client_node.create_client(SetBool, "/full_b/muscle/record")
+        spinner.add(client_node)
+        try:
+            _read_until(procs["path"], r"recording to", logs["path"], 30)
+            _read_until(procs["service"], r"muscle ready", logs["service"], 30)
+
+            def call(on: bool):
+                assert client.wait_for_service(timeout_sec=10)
+                fut = client.call_async(SetBool.Request(data=on))
+                end = time.monotonic() + 10
+                while not fut.done() and time.monotonic() < end:
+                    time.sleep(0.01)
+                assert fut.done()
+                return fut.result()
+
+            assert call(True).success
+            for name in procs:
+                line = _read_until(procs[name], r"stopped", logs[name], 60)
+                assert "[Errno 28]" in line and "ERROR" in line, line
+            time.sleep(1.0)
+            assert all(p.poll() is None for p in procs.values()), logs  # still running
+            res = call(True)  # the disk is still full
+            assert not res.success and "[Errno 28]" in res.message and "\n" not in res.message
+            for p in procs.values():
+                p.send_signal(signal.SIGINT)
+            for name, p in procs.items():
+                _, err = p.communicate(timeout=30)
+                logs[name].append(err)
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
+                    p.communicate()
+        for name, p in procs.items():
+            log = "".join(logs[name])
+            assert p.returncode == 0, log
+            assert "Traceback" not in log and "summary: ticks=" in log
+            errors = [ln for ln in log.splitlines() if "ERROR" in ln]
+            assert len(errors) == (1 if name == "path" else 2), log
+        rec = read_recording(disk_a / "run.mcap")
+        assert rec.truncated and rec.message_count > 1000
+        files = sorted(disk_b.glob("*.mcap")) + sorted(disk_b.glob("*/*.mcap"))
+        assert files, list(disk_b.iterdir())
+        rec = read_recording(files[0])
+        assert rec.truncated and rec.message_count > 1000

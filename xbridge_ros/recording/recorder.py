@@ -312,7 +312,10 @@ class McapRecorder:
     def maybe_flush(self) -> None:
         """Flush the current chunk if the flush interval has passed (call from a timer)."""
         if not self.failed:
-            self.writer.maybe_flush()
+            try:
+                self.writer.maybe_flush()
+            except RecordingError as exc:  # e.g. a full disk: stop recording, keep running
+                self._fail(exc)
 
     def close(self) -> None:
         """Finish the file (idempotent)."""

@@ -130,6 +130,8 @@ class RecordingWriter:
         self._topics: dict[str, _Topic] = {}
         self._schema_ids: dict[str, int] = {}
         self._message_count = 0
+        #: One line saying why writing stopped (an OSError such as a full disk), or None.
+        self.failed: str | None = None
 
         existing = [p for p in (self.mcap_path, self.metadata_yaml_path) if p and p.exists()]
         if existing and not overwrite:
@@ -157,8 +159,12 @@ class RecordingWriter:
             self._fp.flush()
             if fsync:
                 os.fsync(self._fp.fileno())
+        except OSError as exc:
+            _close_quietly(self._fp)
+            raise RecordingError(
+                f"cannot create recording {self.mcap_path}: {_reason(exc)}") from None
         except BaseException:
-            self._fp.close()
+            _close_quietly(self._fp)
             raise
         self._state = _OPEN
         self._next_flush = self._clock() + self.flush_interval_s
@@ -197,6 +203,8 @@ class RecordingWriter:
             self._begin_call()
             try:
                 self._add_topic_locked(topic, msg_type, qos)
+            except OSError as exc:
+                self._io_failed(exc)
             finally:
                 self._end_call()
 
@@ -248,9 +256,12 @@ class RecordingWriter:
                 if self._state is not _OPEN:
                     self.messages_dropped += 1
                     return
-                self._write_locked(topic, log_time_ns, value, publish_time_ns)
-                if self._clock() >= self._next_flush:
-                    self._flush_locked()
+                try:
+                    self._write_locked(topic, log_time_ns, value, publish_time_ns)
+                    if self._clock() >= self._next_flush:
+                        self._flush_locked()
+                except OSError as exc:
+                    self._io_failed(exc)
             finally:
                 self._end_call()
 
@@ -269,10 +280,13 @@ class RecordingWriter:
                 if self._state is not _OPEN:
                     self.messages_dropped += sum(1 for _ in pairs)
                     return
-                for topic, value in pairs:
-                    self._write_locked(topic, log_time_ns, value, None)
-                if self._clock() >= self._next_flush:
-                    self._flush_locked()
+                try:
+                    for topic, value in pairs:
+                        self._write_locked(topic, log_time_ns, value, None)
+                    if self._clock() >= self._next_flush:
+                        self._flush_locked()
+                except OSError as exc:
+                    self._io_failed(exc)
             finally:
                 self._end_call()
 
@@ -321,6 +335,8 @@ class RecordingWriter:
             try:
                 self._mcap.add_metadata(name, checked[name])
                 self._fp.flush()
+            except OSError as exc:
+                self._io_failed(exc)
             finally:
                 self._end_call()
 
@@ -334,7 +350,10 @@ class RecordingWriter:
             try:
                 if self._state is not _OPEN or self._clock() < self._next_flush:
                     return False
-                self._flush_locked()
+                try:
+                    self._flush_locked()
+                except OSError as exc:
+                    self._io_failed(exc)
                 return True
             finally:
                 self._end_call()
@@ -348,8 +367,22 @@ class RecordingWriter:
             try:
                 if self._state is _OPEN:
                     self._flush_locked()
+            except OSError as exc:
+                self._io_failed(exc)
             finally:
                 self._end_call()
+
+    def _io_failed(self, exc: OSError) -> None:
+        """An OSError (e.g. ``[Errno 28]`` on a full disk) while writing (lock held): stop
+        for good without writing anything more (a footer after a cut record would make the
+        file unreadable), close the file, raise one-line RecordingError. What reached the
+        disk stays readable up to its last complete chunk (``truncated``)."""
+        self._state = _CLOSED
+        self._close_requested = False
+        _close_quietly(self._fp)
+        self.failed = (f"cannot write recording {self.mcap_path}: {_reason(exc)}; it is "
+                       f"readable up to its last complete chunk (xbridge recover repairs it)")
+        raise RecordingError(self.failed) from None
 
     def _flush_locked(self) -> None:
         _finish_chunk(self._mcap)
@@ -392,10 +425,18 @@ class RecordingWriter:
             if self.metadata_yaml_path is not None:
                 text = dump_yaml({"rosbag2_bagfile_information": self._bag_metadata()}) + "\n"
                 tmp = self.metadata_yaml_path.with_name("metadata.yaml.tmp")
-                tmp.write_text(text, encoding="utf-8")
-                os.replace(tmp, self.metadata_yaml_path)
+                try:
+                    tmp.write_text(text, encoding="utf-8")
+                    os.replace(tmp, self.metadata_yaml_path)
+                except OSError:
+                    tmp.unlink(missing_ok=True)
+                    raise
         except OSError as exc:
-            raise RecordingError(f"cannot finish recording {self.mcap_path}: {exc}") from None
+            _close_quietly(self._fp)
+            self.failed = (f"cannot finish recording {self.mcap_path}: {_reason(exc)}; it "
+                           f"is readable up to its last complete chunk (xbridge recover "
+                           f"repairs it)")
+            raise RecordingError(self.failed) from None
 
     def _bag_metadata(self) -> dict[str, Any]:
         """rosbag2 BagMetadata (version 9) of what was written; times in ns."""
@@ -443,6 +484,22 @@ class RecordingWriter:
 
     def __exit__(self, *exc_info: object) -> None:
         self.close()
+
+
+def _reason(exc: OSError) -> str:
+    """``[Errno 28] No space left on device``: one line, without the file name."""
+    if exc.errno is not None and exc.strerror:
+        return f"[Errno {exc.errno}] {exc.strerror}"
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
+def _close_quietly(fp: Any) -> None:
+    """Close ``fp``; a failing flush of its buffer (the disk is still full) is ignored
+    (``BufferedWriter.close`` closes the descriptor even then)."""
+    try:
+        fp.close()
+    except OSError:
+        pass
 
 
 def _check_metadata(metadata: Mapping[str, Mapping[str, str]]) -> dict[str, dict[str, str]]:
