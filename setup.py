@@ -58,8 +58,9 @@ setup(
     zip_safe=True,
     entry_points={
         "console_scripts": [
-            "muscle_node = xbridge_ros.ros.muscle_node:main",
-            "protocol_player = xbridge_ros.ros.protocol_player:main",
+            # stop handlers before the node module (and rclpy) are imported: node_process
+            "muscle_node = xbridge_ros.ros.node_process:muscle_node_main",
+            "protocol_player = xbridge_ros.ros.node_process:protocol_player_main",
             "xbridge = xbridge_ros.cli.main:main",
         ],
     },

@@ -95,3 +95,62 @@ def test_a_stuck_shutdown_dumps_the_stacks_and_exits_1(ros_domain, script) -> No
         assert "most recent call first" in r.stderr  # faulthandler's dump of the threads
         assert "<lambda>" in r.stderr  # the dumped stack shows where on_exit hangs
     assert took < 25
+
+
+def _sigint_handler_installed(pid: int) -> bool:
+    """True once the process catches SIGINT (Python installs its handler early in
+    interpreter start-up, before any project code runs)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            caught = next(int(ln.split()[1], 16) for ln in f if ln.startswith("SigCgt:"))
+    except (OSError, StopIteration):
+        return False
+    return bool(caught & (1 << (signal.SIGINT - 1)))
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("exe,delay_s", [("muscle_node", 0.12), ("muscle_node", 0.3),
+                                         ("protocol_player", 0.12)])
+def test_sigint_while_starting_up_is_one_line_not_a_traceback(ros_domain, exe,
+                                                              delay_s) -> None:
+    """SIGINT while the node module and rclpy are still being imported (the first ~0.5 s):
+    exit 0 with one line (before: a KeyboardInterrupt traceback, or an ImportError from
+    the interrupted rclpy C extension, exit 1)."""
+    import subprocess
+
+    from conftest import installed_executable
+
+    args = [installed_executable(exe), "--ros-args", "-p", "protocol:=demo"] \
+        if exe == "protocol_player" else [installed_executable(exe)]
+    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        end = time.monotonic() + 10
+        while not _sigint_handler_installed(p.pid):
+            assert time.monotonic() < end and p.poll() is None
+            time.sleep(0.002)
+        time.sleep(delay_s)
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 0, out
+    assert "Traceback" not in out and "KeyboardInterrupt" not in out, out
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("value", ["maybe", "1"])
+def test_a_bad_use_sim_time_is_one_line_and_exit_2(ros_domain, value) -> None:
+    import subprocess
+
+    from conftest import installed_executable
+
+    for exe in ("muscle_node", "protocol_player"):
+        r = subprocess.run([installed_executable(exe), "--ros-args", "-p",
+                            f"use_sim_time:={value}", "-p", "protocol:=demo"],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, r.stderr
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and "use_sim_time" in lines[0] and "true or false" in lines[0], \
+            r.stderr

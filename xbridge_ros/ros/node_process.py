@@ -11,11 +11,21 @@ Exit codes: 0 for a clean exit or a stop signal,
 2 for malformed ``--ros-args`` or a start-up error (one line on stderr, no traceback).
 
 rclpy is imported inside :func:`run_node`, so importing this module needs no ROS.
+
+Start-up: the console scripts enter through :func:`muscle_node_main` /
+:func:`protocol_player_main`, which install the stop handlers *before* importing the node
+module (rclpy's import alone takes ~0.5 s), so a SIGINT in the first moments ends the
+process with one line instead of a KeyboardInterrupt traceback (or an ImportError from
+an interrupted C-extension import). :func:`run_node` installs them again before its own
+rclpy import and keeps a stop that arrived earlier. Bad values of rclpy's own parameters
+(``-p use_sim_time:=maybe``, rclpy raises while constructing the node) are one line and
+exit 2 like the nodes' own start-up errors.
 """
 
 from __future__ import annotations
 
 import faulthandler
+import importlib
 import os
 import signal
 import sys
@@ -24,6 +34,53 @@ from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 T = TypeVar("T")
+
+#: Set by a SIGINT/SIGTERM that arrives before :func:`run_node` installed its handlers
+#: (while the node module and rclpy are imported); run_node then stops at once.
+_EARLY_STOP = threading.Event()
+
+
+def _early_signal(signum: int, frame: Any) -> None:
+    if _EARLY_STOP.is_set():  # a second signal while importing: exit at once, quietly
+        _exit_now(0)
+    _EARLY_STOP.set()
+
+
+def install_early_stop_handlers() -> bool:
+    """Make SIGINT/SIGTERM set the early-stop flag (main thread only; False elsewhere)."""
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _early_signal)
+    return True
+
+
+def launch(module: str, label: str) -> int:
+    """Console-script entry: stop handlers first, then import ``module`` (slow: rclpy)
+    and return its ``main()``; a signal during the import ends with one line, exit 0."""
+    install_early_stop_handlers()
+    mod = importlib.import_module(module)
+    if _EARLY_STOP.is_set():
+        print(f"[{label}] stopped during start-up", file=sys.stderr)
+        return 0
+    return int(mod.main() or 0)
+
+
+def muscle_node_main() -> int:
+    """Entry point of the ``muscle_node`` executable (see :func:`launch`)."""
+    return launch("xbridge_ros.ros.muscle_node", "muscle_node")
+
+
+def protocol_player_main() -> int:
+    """Entry point of the ``protocol_player`` executable (see :func:`launch`)."""
+    return launch("xbridge_ros.ros.protocol_player", "protocol_player")
+
+
+def _rclpy_parameter_errors() -> tuple[type[BaseException], ...]:
+    """rclpy's exceptions for a bad value of a parameter rclpy declares itself
+    (``use_sim_time:=maybe`` raises InvalidParameterTypeException in Node())."""
+    from rclpy.exceptions import ParameterException
+    return (ParameterException,)
 
 
 def run_node(label: str, factory: Callable[[], T],
@@ -55,11 +112,9 @@ def run_node(label: str, factory: Callable[[], T],
             spinning; if None, a second signal during start-up exits 0 silently and a
             first one just ends the spin loop at once.
     """
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.signals import SignalHandlerOptions
-
     stop = threading.Event()
+    if _EARLY_STOP.is_set():
+        stop.set()
 
     def on_signal(signum: int, frame: Any) -> None:
         if stop.is_set():
@@ -67,8 +122,17 @@ def run_node(label: str, factory: Callable[[], T],
             raise KeyboardInterrupt
         stop.set()
 
+    # before the rclpy import (~0.5 s): a signal meanwhile only sets the flag
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+
+    if stop.is_set():  # stopped while importing: nothing started yet
+        if stopped_during_startup is not None:
+            print(f"[{label}] {stopped_during_startup}", file=sys.stderr)
+        return 0
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # malformed --ros-args: rcl says why on stderr already
@@ -77,8 +141,8 @@ def run_node(label: str, factory: Callable[[], T],
         return 2
     try:
         obj = factory()
-    except startup_errors as exc:
-        print(f"[{label}] error: {exc}", file=sys.stderr)
+    except startup_errors + _rclpy_parameter_errors() as exc:
+        print(f"[{label}] error: {_one_line(exc)}", file=sys.stderr)
         # Exit without tearing DDS down: destroying publishers while discovery runs can
         # deadlock inside Fast DDS (seen with ten processes starting on one domain), and
         # there is nothing to flush.
@@ -198,6 +262,17 @@ def _stuck_exit(label: str, exit_done: threading.Event) -> None:
         print(f"[{label}] error: shutdown stuck for {TEARDOWN_TIMEOUT_S:g} s before its "
               "recordings and summary were done; exiting", file=sys.stderr)
     _exit_now(0 if exit_done.is_set() else 1)
+
+
+def _one_line(exc: BaseException) -> str:
+    """The first line of an exception's message (rclpy's parameter exceptions keep a
+    message string as their first argument; ``str()`` of them shows a tuple)."""
+    text = exc.args[0] if len(exc.args) > 1 and isinstance(exc.args[0], str) else str(exc)
+    text = text.splitlines()[0] if text else type(exc).__name__
+    if type(exc).__module__.startswith("rclpy"):
+        text = f"bad parameter: {text} (bool parameters take true or false)" \
+            if "BOOL" in text else f"bad parameter: {text}"
+    return text
 
 
 def _exit_now(status: int) -> None:
