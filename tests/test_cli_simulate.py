@@ -107,3 +107,76 @@ def test_protocol_reads_exact_values(tmp_path):
     p = read_protocol_csv(tmp_path / "p.csv")
     assert p.dt_s == 0.0005
     assert list(p.f_act) == [0, 0.25, 0.5, 0.75, 1.0]
+
+
+def test_csv_round_trip_is_bit_exact_for_awkward_floats(tmp_path):
+    """Vectorised reading and writing keep every double exactly (repr out, correctly
+    rounded parse in), also subnormals, huge and negative-zero values."""
+    from xbridge_ros.core.protocol_io import write_result_csv
+    from xbridge_ros.core.simulate import OUTPUT_COLUMNS
+
+    rng = np.random.default_rng(3)
+    n = 2000
+    t = np.arange(n) * 1e-3 + 1e-3
+    fa = rng.random(n)
+    fa[:4] = [0.0, 1.0, 5e-324, 0.1]
+    L = np.exp(rng.uniform(-700, 700, n))
+    L[:3] = [1.7976931348623157e308, 2.2250738585072014e-308, 1160.0000000000002]
+    write_protocol_csv(tmp_path / "p.csv", t, fa, L)
+    p = read_protocol_csv(tmp_path / "p.csv")
+    assert np.array_equal(p.f_act, fa) and np.array_equal(p.cmd_length, L)
+    assert np.array_equal(p.t, t)
+    res = {k: rng.standard_normal(n) * 10.0 ** rng.integers(-300, 300, n)
+           for k in OUTPUT_COLUMNS}
+    res["force"][:2] = [-0.0, 5e-324]
+    res["slack"] = rng.random(n) < 0.5
+    write_result_csv(tmp_path / "o.csv", t, res)
+    rows = read_rows(tmp_path / "o.csv")
+    for k in ("force", "hs_length", "f_bound"):
+        got = np.array([float(r[k]) for r in rows])
+        assert np.array_equal(got, res[k]) and np.array_equal(np.signbit(got),
+                                                               np.signbit(res[k]))
+    assert [r["slack"] for r in rows] == [str(int(v)) for v in res["slack"]]
+
+
+def test_a_utf8_bom_and_crlf_are_accepted(tmp_path):
+    f = tmp_path / "bom.csv"
+    f.write_bytes(b"\xef\xbb\xbft,f_act,cmd_length\r\n0,0.5,1160\r\n0.001,0.5,1150\r\n")
+    p = read_protocol_csv(f)
+    assert p.dt_s == 0.001 and list(p.cmd_length) == [1160.0, 1150.0]
+
+
+@pytest.mark.parametrize("data", [bytes(range(256)) * 8, b"\x00" * 100,
+                                  b"t,f_act,cmd_length\n0,1,\xff\n"])
+def test_binary_input_is_one_line_and_exit_2(tmp_path, data):
+    f = tmp_path / "bin.csv"
+    f.write_bytes(data)
+    proc = subprocess.run(
+        [sys.executable, "-m", "xbridge_ros.cli.main", "simulate", str(f), "-o",
+         str(tmp_path / "o.csv")], capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "not a text CSV" in lines[0], proc.stderr
+
+
+def test_a_non_utf8_params_file_is_one_line_and_exit_2(tmp_path):
+    good = tmp_path / "p.csv"
+    make_protocol(good, n=10)
+    bad = tmp_path / "p.yaml"
+    bad.write_bytes(b"dx_nm: \xff\xfe\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "xbridge_ros.cli.main", "simulate", str(good), "-o",
+         str(tmp_path / "o.csv"), "--params", str(bad)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "not UTF-8" in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_rows_refused_by_the_fast_reader_get_the_per_row_message(tmp_path):
+    f = write(tmp_path / "p.csv", "t,f_act,cmd_length,note\n0,1,1160,\"a, b\"\n\n"
+              "0.001,1,1160,x\n0.002,inf,1160,y\n")
+    with pytest.raises(ProtocolError, match=r"row 5: column f_act=inf is not finite"):
+        read_protocol_csv(f)
+    f = write(tmp_path / "q.csv", "t,f_act,cmd_length,note\n0,1,1160,\"a, b\"\n\n"
+              "0.001,1,1160,x\n")
+    p = read_protocol_csv(f)  # a quoted comma in an ignored column, a blank line
+    assert list(p.t) == [0.0, 0.001]

@@ -123,6 +123,15 @@ def test_protocol_schedule_rejects_bad_input(tmp_path: Path) -> None:
     with pytest.raises(PlayerError, match="initial_length_nm") as err:
         schedule_from_protocol(str(bad))
     assert "\n" not in str(err.value)
+    with pytest.raises(PlayerError, match=r"protocol file /nonexistent.yaml does not exist"):
+        schedule_from_protocol("/nonexistent.yaml")
+    with pytest.raises(PlayerError, match=r"is not a file"):
+        schedule_from_protocol(str(tmp_path))
+    latin1 = tmp_path / "latin1.yaml"
+    latin1.write_bytes(b"name: d\xe9mo\ndt_s: 0.001\n")
+    with pytest.raises(PlayerError, match="is not UTF-8 text") as err:
+        schedule_from_protocol(str(latin1))
+    assert "\n" not in str(err.value)
     tiny = tmp_path / "tiny.yaml"
     tiny.write_text(TINY_PROTOCOL)
     s = schedule_from_protocol(str(tiny))
@@ -393,7 +402,11 @@ def test_bad_inputs_exit_2_with_one_line(ros_domain, tmp_path: Path) -> None:
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"\x00" * 100)
     missing = write_mcap(tmp_path / "missing.mcap", {"/muscle/activation": [(1, 0.5)]})
+    latin1 = tmp_path / "latin1.yaml"
+    latin1.write_bytes(b"name: d\xe9mo\n")
     cases = {
+        "is not UTF-8 text": ["-p", f"protocol:={latin1}"],
+        "protocol file /nonexistent.yaml does not exist": ["-p", "protocol:=/nonexistent.yaml"],
         "no protocol 'nonsense'": ["-p", "protocol:=nonsense"],
         "not an MCAP file": ["-p", f"mcap_path:={junk}"],
         "no such recording": ["-p", f"mcap_path:={tmp_path / 'absent.mcap'}"],

@@ -238,6 +238,8 @@ class HalfSarcomereParams:
             data = yaml.safe_load(path.read_text())
         except OSError as exc:
             raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"parameter file {path} is not UTF-8 text: {exc}") from None
         except yaml.YAMLError as exc:
             raise ParameterError(f"parameter file {path} is not valid YAML: {exc}") from None
         if isinstance(data, dict) and "params" in data:

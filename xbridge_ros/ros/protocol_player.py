@@ -197,12 +197,21 @@ def schedule_from_protocol(protocol: Any, variant: int = 0, *, quick: bool = Fal
                           f"{', '.join(PUBLISH_MODES)}")
     if not (math.isfinite(refresh_period_s) and refresh_period_s >= 0):
         raise PlayerError(f"refresh_period_s={refresh_period_s!r} must be >= 0 s")
+    if isinstance(protocol, (str, Path)):
+        given = Path(protocol)
+        if given.suffix in (".yaml", ".yml") or "/" in str(protocol):  # meant as a path
+            if not given.exists():
+                raise PlayerError(f"protocol file {given} does not exist")
+            if not given.is_file():
+                raise PlayerError(f"protocol file {given} is not a file")
     try:
         spec = protocol if isinstance(protocol, ProtocolSpec) else load_protocol(
             protocol, quick=quick)
         exp = expand(spec, scale=settle_scale)
     except (ProtocolError, FileNotFoundError) as exc:
         raise PlayerError(str(exc).splitlines()[0]) from None
+    except UnicodeDecodeError as exc:
+        raise PlayerError(f"protocol file {protocol} is not UTF-8 text: {exc}") from None
     if isinstance(variant, bool) or not isinstance(variant, int) \
             or not 0 <= variant < exp.n_variants:
         raise PlayerError(
