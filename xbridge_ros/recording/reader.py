@@ -1,4 +1,33 @@
-"""Reading recordings back: a streaming pass that survives a killed writer."""
+"""Reading recordings back: a streaming pass that survives a killed writer.
+
+Built on the ``mcap`` library's record types (:mod:`mcap.records`: Header, Schema, Channel,
+Chunk, Metadata, Statistics, DataEnd are parsed by their ``read``) and :class:`mcap.opcode.Opcode`.
+Two loops stay hand-written because the figures of ``benchmarks/bench_replay.py`` show they
+are needed (60 s recording, 300 000 messages, 0.87 s to read):
+
+* the top-level record loop: :class:`mcap.stream_reader.StreamReader` (``emit_chunks=True``)
+  takes 0.44 s for the same file just to walk its 173 top-level records, because it parses
+  every MessageIndex entry in Python; this loop skips message indexes (a sequential pass does
+  not need them);
+* the message loop inside a chunk: ``Message.read`` per message (a dataclass and a stream
+  read each) would add ~0.6 s; ``struct.unpack_from`` on the decompressed chunk does not.
+
+Every message, top-level or in a chunk, goes through the one checking loop
+(:func:`_chunk_messages`).
+
+Other people's bags: ``topics=`` decodes only the channels asked for (the others are listed
+with their types but not decoded or kept, so memory follows the selected messages, not the
+bag); a channel whose schema cannot be parsed (rosbag2's service-event schemas with a ``---``
+line) is skipped with a reason in :attr:`Recording.skipped` instead of failing the file; a
+rosbag2 directory is read in the order of its ``metadata.yaml`` file list, and file-compressed
+bags (``compression_mode: file``, ``*.mcap.zstd`` / ``*.mcap.lz4``) are decompressed as a
+stream.
+
+Truncated or damaged: a writer killed mid-file never leaves the MCAP end magic, so a file cut
+short (no footer) gives ``truncated=True``; a file that does end in the magic but whose records
+cannot be walked to it (damage in the summary or footer, or in the data) is a one-line
+RecordingError, never reported as a killed writer.
+"""
 
 from __future__ import annotations
 
@@ -7,19 +36,20 @@ import re
 import stat
 import struct
 import zlib
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
 from mcap.records import (
     Channel,
+    Chunk,
     DataEnd,
     Header,
-    Message,
     Metadata,
     Schema,
     Statistics,
@@ -53,6 +83,12 @@ class Recording:
     truncated: bool
     """True if the file ended before the MCAP footer (e.g. the writer was killed); the
     messages are those of the complete chunks before the cut."""
+    skipped: dict[str, str] = field(default_factory=dict)
+    """Channels whose messages were not decoded because their schema cannot be parsed,
+    ``{topic: one-line reason}`` (their messages are absent from :attr:`messages`)."""
+    end_ns: int = -1
+    """The last log time on any channel (also channels not selected by ``topics``), ns;
+    -1 if there is no message."""
 
     @property
     def message_count(self) -> int:
@@ -90,12 +126,15 @@ class _Truncated(Exception):
 class _StrictInput:
     """Sequential reader that raises _Truncated instead of returning a short read."""
 
-    def __init__(self, fp: Any, pos: int) -> None:
+    def __init__(self, fp: Any, pos: int, regular: bool | None = None) -> None:
         self._fp = fp
         self.pos = pos  # bytes already consumed from fp
-        st = os.fstat(fp.fileno())
-        self._regular = stat.S_ISREG(st.st_mode)
-        self._size = st.st_size
+        self._regular = False
+        self._size = 0
+        if regular is not False:
+            st = os.fstat(fp.fileno())
+            self._regular = stat.S_ISREG(st.st_mode)
+            self._size = st.st_size
 
     def read(self, n: int = -1) -> bytes:
         if n is None or n < 0:
@@ -105,6 +144,11 @@ class _StrictInput:
             if self.pos + n > self._size:
                 raise _Truncated  # without trying to allocate a bogus huge length
         data = self._fp.read(n)
+        while len(data) < n and not self._regular:  # a decompressing stream: short reads
+            more = self._fp.read(n - len(data))
+            if not more:
+                break
+            data += more
         if len(data) < n:
             raise _Truncated
         self.pos += n
@@ -116,17 +160,28 @@ class _FileState:
 
     def __init__(self) -> None:
         self.schemas: dict[int, Schema] = {}
-        self.channels: dict[int, tuple[str, Callable[[bytes], Any]]] = {}
+        # channel id -> (topic, decoder), or (topic, None) for a channel not decoded
+        self.channels: dict[int, tuple[str, Callable[[bytes], Any] | None]] = {}
+        self.data_end = False
         self.statistics: Statistics | None = None
         self.count = 0
+        self.wanted: Callable[[str], bool] | None = None
+
+
+#: Suffixes of rosbag2's file compression (``compression_mode: file``) this reader opens.
+FILE_COMPRESSIONS = (".zstd", ".lz4")
 
 
 def _mcap_files(path: Path) -> list[Path]:
     if path.is_dir():
+        listed = _listed_files(path)
+        if listed is not None:
+            return listed
         files = sorted(
-            path.glob("*.mcap"),
-            key=lambda p: (int(m.group(1)) if (m := re.search(r"_(\d+)$", p.stem)) else -1,
-                           p.name),
+            [p for p in path.iterdir() if p.name.endswith(".mcap")
+             or any(p.name.endswith(".mcap" + c) for c in FILE_COMPRESSIONS)],
+            key=lambda p: (int(m.group(1)) if (m := re.search(r"_(\d+)\.mcap", p.name))
+                           else -1, p.name),
         )
         if not files:
             raise RecordingError(f"no .mcap file in directory {path}")
@@ -136,35 +191,84 @@ def _mcap_files(path: Path) -> list[Path]:
     return [path]
 
 
+def _listed_files(bag: Path) -> list[Path] | None:
+    """The files of a rosbag2 directory in the order its metadata.yaml lists them (None if
+    there is no usable metadata.yaml: a killed recorder writes none)."""
+    meta = bag / "metadata.yaml"
+    if not meta.is_file():
+        return None
+    import yaml
+
+    try:
+        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        names = [str(n) for n in info.get("relative_file_paths") or []]
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        raise RecordingError(f"{meta} is not a rosbag2 metadata file") from None
+    if info.get("storage_identifier", "mcap") not in ("mcap", ""):
+        raise RecordingError(f"bag {bag} is stored as {info['storage_identifier']!r}, not MCAP")
+    files = [bag / n for n in names]
+    for f in files:
+        if not f.exists():
+            raise RecordingError(f"{meta} lists {f.name}, which is missing")
+    return files or None
+
+
+def _open_input(file: Path) -> tuple[Any, bool]:
+    """An open binary stream of ``file`` (decompressed for ``.mcap.zstd``/``.mcap.lz4``)
+    and whether it is the regular file itself."""
+    fp = open(file, "rb")
+    if file.name.endswith(".zstd"):
+        import zstandard
+
+        return zstandard.ZstdDecompressor().stream_reader(fp, closefd=True), False
+    if file.name.endswith(".lz4"):
+        import lz4.frame
+
+        return lz4.frame.LZ4FrameFile(fp, mode="rb"), False
+    return fp, True
+
+
 def read_recording(
-    path: str | os.PathLike[str], expected_types: Mapping[str, str] | None = None
+    path: str | os.PathLike[str], expected_types: Mapping[str, str] | None = None, *,
+    topics: Iterable[str] | Callable[[str], bool] | None = None,
 ) -> Recording:
     """Read a recording (bag directory or ``.mcap`` file) in one streaming, non-seeking pass.
 
     Returns a :class:`Recording` with per-topic ``(log_time_ns, value)`` lists (times in ns).
     A file cut at any byte (e.g. after SIGKILL) is read up to its last complete chunk and gives
     ``truncated=True``. ``expected_types`` (``{topic: msg_type}``) makes a channel of another
-    type an error. Raises :class:`RecordingError` for a missing/empty/non-MCAP/corrupt file, an
-    unexpected channel type, or a log time going backwards on a channel.
+    type an error. ``topics`` (names, or a predicate on the name) selects the channels to
+    decode: the others are listed in :attr:`Recording.types` but their messages are neither
+    decoded nor kept (their log times still count in :attr:`Recording.end_ns`). A selected
+    channel whose schema cannot be parsed is skipped (:attr:`Recording.skipped`). Raises
+    :class:`RecordingError` for a missing/empty/non-MCAP/corrupt file, an unexpected channel
+    type, or a log time going backwards on a channel.
     """
     path = Path(path)
     expected = {t: normalize_type(m) for t, m in (expected_types or {}).items()}
+    if topics is None or callable(topics):
+        wanted = topics
+    else:
+        names = frozenset(topics)
+        wanted = names.__contains__
     rec = Recording(path, _mcap_files(path), "", {}, {}, {}, {}, False)
     last_ns: dict[str, int] = {}
     for file in rec.files:
-        _read_file(file, rec, expected, last_ns)
+        _read_file(file, rec, expected, last_ns, wanted)
     return rec
 
 
-def _read_file(
-    file: Path, rec: Recording, expected: dict[str, str], last_ns: dict[str, int]
-) -> None:
+def _read_file(file: Path, rec: Recording, expected: dict[str, str], last_ns: dict[str, int],
+               wanted: Callable[[str], bool] | None = None) -> None:
     try:
-        fp = open(file, "rb")
+        fp, regular = _open_input(file)
     except OSError as exc:
         raise RecordingError(f"cannot open recording {file}: {exc.strerror}") from None
     with fp:
-        head = fp.read(len(MCAP_MAGIC))
+        try:
+            head = fp.read(len(MCAP_MAGIC))
+        except Exception as exc:  # a broken compressed stream
+            raise RecordingError(f"cannot decompress {file}: {_first_line(exc)}") from None
         if not head:
             raise RecordingError(f"not an MCAP file: {file} is empty")
         if head != MCAP_MAGIC[: len(head)]:
@@ -172,22 +276,30 @@ def _read_file(
         if len(head) < len(MCAP_MAGIC):
             rec.truncated = True
             return
-        src = _StrictInput(fp, len(head))
+        src = _StrictInput(fp, len(head), None if regular else False)
         state = _FileState()
+        state.wanted = wanted
         footer = False
         try:
             footer = _read_records(src, file, rec, state, expected, last_ns)
             if footer and src.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
                 raise RecordingError(f"corrupt MCAP file {file}: bad magic after footer")
         except _Truncated:
+            if regular and _ends_with_magic(fp):
+                # a killed writer never writes the end magic: this file was finished, and
+                # then damaged (e.g. a record length in its summary or footer)
+                where = ("summary or footer, after its complete data section"
+                         if state.data_end else "data section")
+                raise RecordingError(
+                    f"corrupt MCAP file {file}: damaged {where} (a record near byte "
+                    f"{src.pos} runs past the end; xbridge recover rewrites it)") from None
             rec.truncated = True
             return
         except RecordingError:
             raise
         except Exception as exc:
-            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise RecordingError(
-                f"corrupt MCAP file {file} near byte {src.pos}: {msg}"
+                f"corrupt MCAP file {file} near byte {src.pos}: {_first_line(exc)}"
             ) from exc
         if not footer:  # pragma: no cover - the loop only returns at a footer
             rec.truncated = True
@@ -198,13 +310,31 @@ def _read_file(
             )
 
 
+def _first_line(exc: BaseException) -> str:
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
+def _ends_with_magic(fp: Any) -> bool:
+    """True if the regular file ``fp`` ends with the MCAP magic (it was finished)."""
+    try:
+        size = os.fstat(fp.fileno()).st_size
+        if size < 2 * len(MCAP_MAGIC):
+            return False
+        return os.pread(fp.fileno(), len(MCAP_MAGIC), size - len(MCAP_MAGIC)) == MCAP_MAGIC
+    except OSError:  # pragma: no cover
+        return False
+
+
 _RECORD_HEAD = struct.Struct("<BQ")
 _MESSAGE_HEAD = struct.Struct("<HIQQ")
-_CHUNK_HEAD = struct.Struct("<QQQII")
+#: Opcodes as plain ints for the hot loops (comparing with the IntEnum members costs more).
+_OP_MESSAGE, _OP_CHUNK, _OP_FOOTER = int(Opcode.MESSAGE), int(Opcode.CHUNK), int(Opcode.FOOTER)
+_OP_SCHEMA, _OP_CHANNEL = int(Opcode.SCHEMA), int(Opcode.CHANNEL)
 #: Top-level records parsed with the mcap library (the rest are skipped; chunks are parsed
-#: here, message indexes are not needed for a sequential pass).
-_MCAP_RECORDS = {0x01: Header, 0x03: Schema, 0x04: Channel, 0x0C: Metadata, 0x0B: Statistics,
-                 0x0F: DataEnd}
+#: by :func:`_chunk_records`, message indexes are not needed for a sequential pass).
+_MCAP_RECORDS = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
+                 Opcode.METADATA: Metadata, Opcode.STATISTICS: Statistics,
+                 Opcode.DATA_END: DataEnd}
 
 
 def _parse_record(opcode: int, body: bytes) -> Any:
@@ -213,37 +343,31 @@ def _parse_record(opcode: int, body: bytes) -> Any:
     cls = _MCAP_RECORDS.get(opcode)
     if cls is None:
         return None
-    stream = ReadDataStream(BytesIO(body))
-    record = cls.read(stream)
-    if stream.count > len(body):  # pragma: no cover - BytesIO short reads raise earlier
-        raise ValueError("record longer than its length")
-    return record
+    return cls.read(ReadDataStream(BytesIO(body)))
 
 
 def _chunk_records(body: bytes) -> bytes:
-    """The decompressed, CRC-checked records of a Chunk record body."""
-    _start, _end, size, crc, clen = _CHUNK_HEAD.unpack_from(body, 0)
-    off = _CHUNK_HEAD.size
-    compression = body[off:off + clen].decode("utf-8")
-    off += clen
-    (rlen,) = struct.unpack_from("<Q", body, off)
-    off += 8
-    if off + rlen > len(body):
+    """The decompressed, CRC-checked records of a Chunk record body (mcap's Chunk.read)."""
+    chunk = Chunk.read(ReadDataStream(BytesIO(body)))
+    data = chunk.data
+    # ReadDataStream returns short reads silently: check the declared records length
+    (records_len,) = struct.unpack_from("<Q", body, 32 + len(chunk.compression.encode()))
+    if len(data) != records_len:
         raise ValueError("chunk records longer than the chunk")
-    data = body[off:off + rlen]
-    if compression == "zstd":
+    if chunk.compression == "zstd":
         import zstandard
 
-        data = zstandard.decompress(data, size)
-    elif compression == "lz4":
+        data = zstandard.decompress(data, chunk.uncompressed_size)
+    elif chunk.compression == "lz4":
         import lz4.frame
 
         data = lz4.frame.decompress(data)
-    elif compression:
-        raise ValueError(f"unsupported chunk compression {compression!r}")
-    if len(data) != size:
-        raise ValueError(f"chunk decompresses to {len(data)} bytes, header says {size}")
-    if crc != 0 and zlib.crc32(data) != crc:
+    elif chunk.compression:
+        raise ValueError(f"unsupported chunk compression {chunk.compression!r}")
+    if len(data) != chunk.uncompressed_size:
+        raise ValueError(f"chunk decompresses to {len(data)} bytes, header says "
+                         f"{chunk.uncompressed_size}")
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
         raise ValueError("chunk CRC mismatch")
     return data
 
@@ -252,34 +376,37 @@ def _read_records(src: _StrictInput, file: Path, rec: Recording, state: _FileSta
                   expected: dict[str, str], last_ns: dict[str, int]) -> bool:
     """Read the records after the magic; return True if the footer was reached.
 
-    A sequential pass that parses messages (top level or in chunks) with ``struct`` and
-    skips message indexes; other records go through the mcap library.
+    The hand-written top-level loop (see the module docstring for why): chunks and
+    top-level messages go to :func:`_chunk_messages`, the other records the reader needs
+    through the mcap library, message indexes and the rest are skipped.
     """
     read = src.read
     unpack_head = _RECORD_HEAD.unpack
     while True:
-        opcode, length = unpack_head(read(9))
+        head = read(9)
+        opcode, length = unpack_head(head)
         body = read(length)
-        if opcode == 0x06:
+        if opcode == _OP_CHUNK:
             _chunk_messages(_chunk_records(body), file, rec, state, expected, last_ns)
-        elif opcode == 0x05:
-            ch, _seq, t, _pub = _MESSAGE_HEAD.unpack_from(body, 0)
-            _handle(Message(ch, t, body[22:], _pub, _seq), file, rec, state, expected, last_ns)
-        elif opcode == 0x02:
+        elif opcode == _OP_MESSAGE:
+            _chunk_messages(head + body, file, rec, state, expected, last_ns)
+        elif opcode == _OP_FOOTER:
             return True
         elif opcode in _MCAP_RECORDS:
-            _handle(_parse_record(opcode, body), file, rec, state, expected, last_ns)
+            _handle(_parse_record(opcode, body), file, rec, state, expected)
 
 
 def _chunk_messages(data: bytes, file: Path, rec: Recording, state: _FileState,
                     expected: dict[str, str], last_ns: dict[str, int]) -> None:
-    """Handle the records of one decompressed chunk (the message loop is the hot path)."""
+    """Handle a run of records (a decompressed chunk, or one top-level message record):
+    the one place where messages are checked and decoded (the hot path)."""
     unpack_head = _RECORD_HEAD.unpack_from
     unpack_msg = _MESSAGE_HEAD.unpack_from
     channels = state.channels
     messages = rec.messages
     off, end = 0, len(data)
     count = 0
+    end_ns = rec.end_ns
     try:
         while off < end:
             opcode, length = unpack_head(data, off)
@@ -287,7 +414,7 @@ def _chunk_messages(data: bytes, file: Path, rec: Recording, state: _FileState,
             stop = off + length
             if stop > end:
                 raise ValueError("record runs past the end of its chunk")
-            if opcode == 0x05:
+            if opcode == _OP_MESSAGE:
                 ch, _seq, t, _pub = unpack_msg(data, off)
                 entry = channels.get(ch)
                 if entry is None:
@@ -299,52 +426,29 @@ def _chunk_messages(data: bytes, file: Path, rec: Recording, state: _FileState,
                         f"log time goes backwards on channel {topic!r} in {file}: "
                         f"{t} ns after {last_ns[topic]} ns")
                 last_ns[topic] = t
+                if t > end_ns:
+                    end_ns = t
+                count += 1
+                if decode is None:  # not selected, or its schema cannot be parsed
+                    off = stop
+                    continue
                 try:
                     value = decode(data[off + 22:stop])
                 except RecordingError as exc:
                     raise RecordingError(
                         f"corrupt message on {topic!r} at {t} ns in {file}: {exc}") from None
                 messages[topic].append((t, value))
-                count += 1
-            elif opcode in (0x03, 0x04):
-                _handle(_parse_record(opcode, data[off:stop]), file, rec, state, expected,
-                        last_ns)
+            elif opcode == _OP_SCHEMA or opcode == _OP_CHANNEL:
+                _handle(_parse_record(opcode, data[off:stop]), file, rec, state, expected)
             off = stop
     finally:
         state.count += count
+        rec.end_ns = end_ns
 
 
-def _handle(
-    record: Any,
-    file: Path,
-    rec: Recording,
-    state: _FileState,
-    expected: dict[str, str],
-    last_ns: dict[str, int],
-) -> None:
-    if isinstance(record, Message):
-        try:
-            topic, decode = state.channels[record.channel_id]
-        except KeyError:
-            raise RecordingError(
-                f"corrupt MCAP file {file}: message on unknown channel {record.channel_id}"
-            ) from None
-        t = record.log_time
-        if t < last_ns.get(topic, -1):
-            raise RecordingError(
-                f"log time goes backwards on channel {topic!r} in {file}: "
-                f"{t} ns after {last_ns[topic]} ns"
-            )
-        last_ns[topic] = t
-        try:
-            value = decode(record.data)
-        except RecordingError as exc:
-            raise RecordingError(
-                f"corrupt message on {topic!r} at {t} ns in {file}: {exc}"
-            ) from None
-        rec.messages[topic].append((t, value))
-        state.count += 1
-    elif isinstance(record, Schema):
+def _handle(record: Any, file: Path, rec: Recording, state: _FileState,
+            expected: dict[str, str]) -> None:
+    if isinstance(record, Schema):
         state.schemas.setdefault(record.id, record)
     elif isinstance(record, Channel):
         if record.id not in state.channels:
@@ -356,7 +460,7 @@ def _handle(
     elif isinstance(record, Statistics):
         state.statistics = record
     elif isinstance(record, DataEnd):
-        pass
+        state.data_end = True
 
 
 def _add_channel(
@@ -382,20 +486,32 @@ def _add_channel(
         raise RecordingError(
             f"channel {topic!r} in {file} has type {msg_type}, earlier {known}"
         )
+    rec.types[topic] = msg_type
+    rec.channel_metadata.setdefault(topic, dict(channel.metadata))
+    if state.wanted is not None and not state.wanted(topic):
+        state.channels[channel.id] = (topic, None)  # listed, not decoded
+        return
+    decode: Callable[[bytes], Any] | None
     if channel.message_encoding != "cdr":
-        decode: Callable[[bytes], Any] = bytes
+        decode = bytes
     elif msg_type in DECODERS:
         decode = DECODERS[msg_type]
     else:
-        decode = _generic_decoder(schema)
-    rec.types[topic] = msg_type
-    rec.channel_metadata.setdefault(topic, dict(channel.metadata))
-    rec.messages.setdefault(topic, [])
+        try:
+            decode = _generic_decoder(schema)
+        except Exception as exc:  # mcap_ros2 cannot parse the schema text
+            decode = None
+            rec.skipped.setdefault(
+                topic, f"its schema {schema.name!r} ({schema.encoding}) cannot be parsed: "
+                       f"{_first_line(exc)}")
+    if decode is not None:
+        rec.messages.setdefault(topic, [])
     state.channels[channel.id] = (topic, decode)
 
 
 def _generic_decoder(schema: Schema) -> Callable[[bytes], Any]:
-    """mcap_ros2 decoder for CDR types other than the ones decoded here (raw bytes if absent)."""
+    """mcap_ros2 decoder for CDR types other than the ones decoded here (raw bytes if absent).
+    Raises whatever mcap_ros2 raises for a schema it cannot parse."""
     try:
         from mcap_ros2.decoder import DecoderFactory
     except ImportError:  # pragma: no cover
