@@ -31,6 +31,7 @@ RecordingError, never reported as a killed writer.
 
 from __future__ import annotations
 
+import io
 import os
 import re
 import stat
@@ -166,6 +167,8 @@ class _FileState:
         self.statistics: Statistics | None = None
         self.count = 0
         self.wanted: Callable[[str], bool] | None = None
+        self.decoders: dict[int, Callable[[bytes], Any] | None] = {}  # per schema id
+        self.bad_schemas: dict[int, str] = {}
 
 
 #: Suffixes of rosbag2's file compression (``compression_mode: file``) this reader opens.
@@ -488,23 +491,26 @@ def _add_channel(
         )
     rec.types[topic] = msg_type
     rec.channel_metadata.setdefault(topic, dict(channel.metadata))
-    if state.wanted is not None and not state.wanted(topic):
-        state.channels[channel.id] = (topic, None)  # listed, not decoded
-        return
     decode: Callable[[bytes], Any] | None
     if channel.message_encoding != "cdr":
         decode = bytes
     elif msg_type in DECODERS:
         decode = DECODERS[msg_type]
-    else:
-        try:
-            decode = _generic_decoder(schema)
-        except Exception as exc:  # mcap_ros2 cannot parse the schema text
-            decode = None
-            rec.skipped.setdefault(
-                topic, f"its schema {schema.name!r} ({schema.encoding}) cannot be parsed: "
-                       f"{_first_line(exc)}")
-    if decode is not None:
+    else:  # built once per schema, also for channels not selected (to say which are skipped)
+        decode = state.decoders.get(schema.id)
+        if decode is None and schema.id not in state.decoders:
+            try:
+                decode = _generic_decoder(schema)
+            except Exception as exc:  # mcap_ros2 cannot parse the schema text
+                state.bad_schemas[schema.id] = (
+                    f"its schema {schema.name!r} ({schema.encoding}) cannot be parsed: "
+                    f"{_first_line(exc)}")
+            state.decoders[schema.id] = decode
+        if decode is None:
+            rec.skipped.setdefault(topic, state.bad_schemas[schema.id])
+    if state.wanted is not None and not state.wanted(topic):
+        decode = None  # listed, not decoded
+    elif decode is not None:
         rec.messages.setdefault(topic, [])
     state.channels[channel.id] = (topic, decode)
 
@@ -516,7 +522,11 @@ def _generic_decoder(schema: Schema) -> Callable[[bytes], Any]:
         from mcap_ros2.decoder import DecoderFactory
     except ImportError:  # pragma: no cover
         return bytes
-    decoder = DecoderFactory().decoder_for("cdr", schema)
+    import contextlib
+
+    # mcap_ros2's vendored parser prints "Error with: ..." before raising: keep it quiet
+    with contextlib.redirect_stdout(io.StringIO()):
+        decoder = DecoderFactory().decoder_for("cdr", schema)
     return decoder if decoder is not None else bytes
 
 

@@ -77,12 +77,16 @@ def declare_parameters(node: Any, specs: Iterable[ParameterSpec],
         InvalidParameterValueException,
         ParameterException,
     )
+    from rclpy.parameter import Parameter
 
     values = {}
     for spec in specs:
+        # an empty list default is a string array (rclpy would guess a byte array)
+        empty_list = isinstance(spec.default, list) and not spec.default
+        default = Parameter.Type.STRING_ARRAY if empty_list else spec.default
         try:
-            values[spec.name] = node.declare_parameter(spec.name, spec.default,
-                                                       descriptor(spec)).value
+            value = node.declare_parameter(spec.name, default, descriptor(spec)).value
+            values[spec.name] = [] if empty_list and value is None else value
         except InvalidParameterTypeException as exc:
             hint = f" (write floats with a decimal point, e.g. {spec.default!r})" \
                 if isinstance(spec.default, float) else ""

@@ -101,6 +101,8 @@ class Schedule:
             an exact reproduction of the protocol.
         dt_s: the protocol's time step, s (``None`` for recordings).
         channels: for recordings, topic -> the recording channel it came from.
+        notes: one-line notes about the source to log (e.g. a channel of a foreign bag
+            whose schema cannot be parsed, skipped).
     """
 
     messages: tuple[ScheduledMessage, ...]
@@ -109,6 +111,7 @@ class Schedule:
     initial_length_nm: float | None = None
     dt_s: float | None = None
     channels: dict[str, str] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
 
     def __iter__(self):
         return iter(self.messages)
@@ -293,16 +296,26 @@ def schedule_from_mcap(path: str | Path, *, activation_channel: str = "",
     from ..recording import RecordingError, read_recording
 
     path = Path(path)
+    length_name = length_name or "length_cmd"
+
+    def played(topic: str) -> bool:  # the candidates: only these are decoded and kept
+        if topic in (activation_channel, length_cmd_channel):
+            return True
+        last = topic.rstrip("/").rsplit("/", 1)[-1]
+        return (last == "activation" and not activation_channel) or \
+            (last == length_name and not length_cmd_channel)
+
     try:
-        rec = read_recording(path)
+        # streamed, filtered by channel: memory follows the command count, not the bag
+        rec = read_recording(path, topics=played)
     except RecordingError as exc:
         raise PlayerError(str(exc).splitlines()[0]) from None
     except OSError as exc:
         raise PlayerError(f"cannot read recording {path}: {exc.strerror or exc}") from None
     chosen = {"activation": _pick_channel(rec.types, "activation", activation_channel, path,
                                           rec.truncated),
-              "length_cmd": _pick_channel(rec.types, length_name or "length_cmd",
-                                          length_cmd_channel, path, rec.truncated)}
+              "length_cmd": _pick_channel(rec.types, length_name, length_cmd_channel, path,
+                                          rec.truncated)}
     if chosen["activation"] == chosen["length_cmd"]:
         raise PlayerError(f"activation and length_cmd both map to channel "
                           f"{chosen['activation']!r}")
@@ -315,11 +328,13 @@ def schedule_from_mcap(path: str | Path, *, activation_channel: str = "",
                           f"or {chosen['length_cmd']!r}")
     merged.sort()
     t0 = merged[0][0]
-    end = max(t for msgs in rec.messages.values() for t, _ in msgs)
+    end = rec.end_ns
     msgs = tuple(ScheduledMessage((t - t0) / 1e9, topic, v) for t, _, _, topic, v in merged)
     note = " (truncated: played up to its last complete chunk)" if rec.truncated else ""
+    notes = tuple(f"not decoding channel {topic!r} of {path} ({why}); it is not played"
+                  for topic, why in sorted(rec.skipped.items()))
     return Schedule(messages=msgs, duration_s=(end - t0) / 1e9,
-                    source=f"recording {path}{note}", channels=chosen)
+                    source=f"recording {path}{note}", channels=chosen, notes=notes)
 
 
 # ----------------------------------------------------------------------- node
@@ -394,6 +409,11 @@ PARAMETERS: dict[str, ParameterSpec] = table([
         'start only once each topic has this many matched subscriptions (0 = do not wait)',
         range=(0, 1000)),
     ParameterSpec(
+        'wait_for_nodes', [],
+        'start only once each of these nodes (fully qualified names, e.g. /arm/muscle) '
+        'subscribes to both topics; empty = count any subscriber (wait_for_subscribers)',
+        constraints='fully qualified node names'),
+    ParameterSpec(
         'subscriber_timeout_s', 10.0,
         'longest wait for subscribers (steady clock), s; then play anyway with a warning',
         range=(0.0, 3600.0)),
@@ -460,6 +480,8 @@ class ProtocolPlayer:
                 f"protocol_player; a typo? see docs/protocol_player.md)")
         if schedule is None:
             schedule = self._load(v)
+        for note in schedule.notes:
+            self.node.get_logger().warning(note)
         if not schedule.messages:
             raise PlayerError(f"{schedule.source}: nothing to play")
         self.loop = bool(v["loop"])
@@ -474,6 +496,11 @@ class ProtocolPlayer:
         self.rate_factor = float(v["rate_factor"])
         self._start_delay_ns = int(round(float(v["start_delay_s"]) * 1e9))
         self._want_subs = int(v["wait_for_subscribers"])
+        self._want_nodes = tuple(str(n) for n in v["wait_for_nodes"])
+        for name in self._want_nodes:
+            if not name.startswith("/") or name.endswith("/") or " " in name:
+                raise PlayerError(f"parameter wait_for_nodes: {name!r} is not a fully "
+                                  f"qualified node name (e.g. /arm/muscle)")
         self._sub_timeout_s = float(v["subscriber_timeout_s"])
         self.ack_timeout_s = float(v["ack_timeout_s"])
         self.acked: bool | None = None
@@ -530,8 +557,10 @@ class ProtocolPlayer:
             f"{s.count('activation')}, {self.length_topic} {s.count('length_cmd')}) over "
             f"{s.duration_s:g} s at rate_factor {self.rate_factor:g} "
             f"({s.duration_s / self.rate_factor:g} s node clock)"
-            f"{', looping' if self.loop else ''}; waiting for {self._want_subs} "
-            f"subscriber(s) per topic, then {v['start_delay_s']:g} s{extra}")
+            f"{', looping' if self.loop else ''}; waiting for "
+            + (f"node(s) {', '.join(self._want_nodes)}" if self._want_nodes else
+               f"{self._want_subs} subscriber(s) per topic")
+            + f", then {v['start_delay_s']:g} s{extra}")
 
     def _load(self, v: dict[str, Any]) -> Schedule:
         if bool(v["protocol"]) == bool(v["mcap_path"]):
@@ -557,14 +586,23 @@ class ProtocolPlayer:
         if self.state == "done":
             return
         if self.state == "waiting":
-            counts = [p.get_subscription_count() for p in self._pubs.values()]
             waited = time.monotonic() - self._wait_start
-            if min(counts) < self._want_subs:
-                if waited < self._sub_timeout_s:
-                    return
-                self.node.get_logger().warning(
-                    f"after {waited:.1f} s only {min(counts)} of {self._want_subs} "
-                    f"subscriber(s) per topic; playing anyway")
+            if self._want_nodes:
+                missing = self.missing_nodes()
+                if missing:
+                    if waited < self._sub_timeout_s:
+                        return
+                    self.node.get_logger().warning(
+                        f"after {waited:.1f} s {', '.join(missing)} do(es) not subscribe to "
+                        f"both topics; playing anyway")
+            else:
+                counts = [p.get_subscription_count() for p in self._pubs.values()]
+                if min(counts) < self._want_subs:
+                    if waited < self._sub_timeout_s:
+                        return
+                    self.node.get_logger().warning(
+                        f"after {waited:.1f} s only {min(counts)} of {self._want_subs} "
+                        f"subscriber(s) per topic; playing anyway")
             self.state = "delay"
         now = self._clock.now().nanoseconds
         if now == 0:  # sim time before the first /clock message: nothing can be timed
@@ -584,6 +622,17 @@ class ProtocolPlayer:
                 f"clock went backwards to {now} ns; continuing from the position reached")
         self._last_now = now
         self._play_due(now)
+
+    def missing_nodes(self) -> list[str]:
+        """The ``wait_for_nodes`` that do not (yet) subscribe to every published topic."""
+        subscribed: list[set[str]] = []
+        for p in self._pubs.values():
+            names = set()
+            for info in self.node.get_subscriptions_info_by_topic(p.topic_name):
+                ns = info.node_namespace.rstrip("/")
+                names.add(f"{ns}/{info.node_name}")
+            subscribed.append(names)
+        return [n for n in self._want_nodes if not all(n in s for s in subscribed)]
 
     def _play_due(self, now: int) -> None:
         elapsed = (now - self._anchor_ns) * self.rate_factor  # source ns into the run
