@@ -145,17 +145,23 @@ def test_xbridge_simulate_runs_a_foreign_bag_of_commands(tmp_path, capsys) -> No
     params = tmp_path / "p.yaml"
     params.write_text("preset: thesis\n")
     out = tmp_path / "o.csv"
-    assert main(["simulate", str(bag), "--dt", "0.01", "--params", str(params), "-o",
-                 str(out)]) == 0
+    assert main(["simulate", str(bag), "--params", str(params), "-o", str(out)]) == 0
     said = capsys.readouterr()
     assert "not decoding channel '/arm/muscle/record/_service_event'" in said.err
+    assert "dt = 0.001 s" in said.out
     import csv
     rows = list(csv.DictReader(out.open()))
-    assert len(rows) == 50
+    assert len(rows) == 491  # 0.49 s + 1 ns of commands at dt 1 ms
     hs = HalfSarcomere("thesis", initial_length_nm=1160.0)
     for k, row in enumerate(rows):
-        r = hs.step(0.01, min(1.0, k / 10), 1160.0 - 0.2 * k)
-        assert float(row["force"]) == r.force and float(row["cmd_length"]) == 1160.0 - 0.2 * k
+        j = (k * 1_000_000 + 500_000) // 10_000_000  # the command held at mid-step
+        r = hs.step(0.001, min(1.0, j / 10), 1160.0 - 0.2 * j)
+        assert float(row["force"]) == r.force and float(row["cmd_length"]) == 1160.0 - 0.2 * j
+    assert main(["simulate", str(bag), "--dt", "0", "-o", str(out)]) == 2
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(bytes(range(256)))
+    assert main(["simulate", str(junk), "-o", str(out)]) == 2
+    assert "not an MCAP file" in capsys.readouterr().err
 
 
 @pytest.mark.ros
