@@ -74,3 +74,29 @@ def test_a_full_disk_at_close_is_one_recording_error(tmp_path) -> None:
         w.close()
         rec = read_recording(disk / "run.mcap")  # the header, no complete chunk
         assert rec.truncated and rec.message_count == 0
+
+
+def test_damage_in_a_footer_or_summary_is_not_reported_as_a_killed_writer(tmp_path) -> None:
+    """A finished file (it ends in the MCAP magic) whose summary or footer is damaged is a
+    one-line RecordingError naming the damage; a file cut short is still truncated=True."""
+    src = tmp_path / "ok.mcap"
+    with RecordingWriter(src, {"/a": "std_msgs/msg/Float64"}, chunk_size=512) as w:
+        for k in range(500):
+            w.write("/a", k, float(k))
+    data = src.read_bytes()
+    footer = len(data) - 8 - 29  # footer record: opcode, length (8), 20-byte body; magic
+    cases = {
+        "footer opcode": data[:footer] + b"\x7f" + data[footer + 1:],
+        "footer length": data[:footer + 1] + b"\xff" * 8 + data[footer + 9:],
+        "summary record": data[:footer - 30] + b"\xee" * 20 + data[footer - 10:],
+    }
+    for what, damaged in cases.items():
+        f = tmp_path / "damaged.mcap"
+        f.write_bytes(damaged)
+        with pytest.raises(RecordingError) as err:
+            read_recording(f)
+        msg = str(err.value)
+        assert "corrupt MCAP file" in msg and "\n" not in msg, (what, msg)
+        assert "truncated" not in msg and "killed" not in msg, (what, msg)
+    f.write_bytes(data[:footer + 5])  # cut inside the footer: a writer killed at close
+    assert read_recording(f).truncated

@@ -12,11 +12,11 @@ import argparse
 import sys
 
 from .. import __version__
-from . import demo, experiment, replay, simulate
+from . import demo, experiment, recover, replay, simulate
 from .errors import UserError
 
 #: The subcommand modules, in help order.
-SUBCOMMANDS = (simulate, experiment, replay, demo)
+SUBCOMMANDS = (simulate, experiment, replay, recover, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

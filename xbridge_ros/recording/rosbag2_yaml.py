@@ -63,3 +63,62 @@ def _yaml_lines(obj: Any, indent: int) -> list[str]:
 
 def dump_yaml(obj: Any) -> str:
     return "\n".join(_yaml_lines(obj, 0))
+
+
+#: Version of the rosbag2 bag metadata (``metadata.yaml``) written.
+ROSBAG2_METADATA_VERSION = 9
+
+
+def bag_metadata(topics: list[dict[str, Any]], files: list[dict[str, Any]]) -> dict[str, Any]:
+    """rosbag2 BagMetadata (version 9); times in ns.
+
+    Args:
+        topics: per topic ``name``, ``type``, ``qos`` (list of profile dicts), ``hash``
+            (type description hash, may be ""), ``count``, ``first_ns``, ``last_ns``
+            (-1 without messages).
+        files: per storage file ``path`` (relative), ``count``, ``first_ns``, ``last_ns``.
+    """
+    import os
+
+    def span(items: list[dict[str, Any]]) -> tuple[int, int]:
+        used = [i for i in items if i["count"]]
+        if not used:
+            return 0, 0
+        start = min(i["first_ns"] for i in used)
+        return start, max(i["last_ns"] for i in used) - start
+
+    start, duration = span(topics)
+    return {
+        "version": ROSBAG2_METADATA_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": sum(t["count"] for t in topics),
+        "topics_with_message_count": [
+            {
+                "topic_metadata": {
+                    "name": t["name"],
+                    "type": t["type"],
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": t["qos"],
+                    "type_description_hash": t["hash"],
+                },
+                "message_count": t["count"],
+            }
+            for t in topics
+        ],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [f["path"] for f in files],
+        "files": [
+            {
+                "path": f["path"],
+                "starting_time": {"nanoseconds_since_epoch": span([f])[0]},
+                "duration": {"nanoseconds": span([f])[1]},
+                "message_count": f["count"],
+            }
+            for f in files
+        ],
+        "custom_data": {},
+        "ros_distro": os.environ.get("ROS_DISTRO", ""),
+    }

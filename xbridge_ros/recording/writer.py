@@ -16,10 +16,9 @@ from .cdr import ENCODERS
 from .errors import RecordingError
 from .msgdefs import SUPPORTED_TYPES, TYPE_HASHES, normalize_type, schema_text
 from .qos import qos_list
-from .rosbag2_yaml import dump_yaml
+from .rosbag2_yaml import ROSBAG2_METADATA_VERSION, bag_metadata, dump_yaml
 
-#: Version of the rosbag2 bag metadata (``metadata.yaml``) written.
-ROSBAG2_METADATA_VERSION = 9
+__all__ = ["ROSBAG2_METADATA_VERSION", "RecordingWriter"]
 
 def _finish_chunk(writer: Writer) -> None:
     """Make the MCAP writer close its current chunk and hand all bytes to the output stream.
@@ -440,44 +439,14 @@ class RecordingWriter:
 
     def _bag_metadata(self) -> dict[str, Any]:
         """rosbag2 BagMetadata (version 9) of what was written; times in ns."""
-        firsts = [s.first_ns for s in self._topics.values() if s.count]
-        start = min(firsts) if firsts else 0
-        end = max((s.last_ns for s in self._topics.values() if s.count), default=0)
-        duration = end - start if firsts else 0
-        name = self.mcap_path.name
-        return {
-            "version": ROSBAG2_METADATA_VERSION,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": self._message_count,
-            "topics_with_message_count": [
-                {
-                    "topic_metadata": {
-                        "name": s.topic,
-                        "type": s.msg_type,
-                        "serialization_format": "cdr",
-                        "offered_qos_profiles": s.qos,
-                        "type_description_hash": TYPE_HASHES.get(s.msg_type, ""),
-                    },
-                    "message_count": s.count,
-                }
-                for s in self._topics.values()
-            ],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [name],
-            "files": [
-                {
-                    "path": name,
-                    "starting_time": {"nanoseconds_since_epoch": start},
-                    "duration": {"nanoseconds": duration},
-                    "message_count": self._message_count,
-                }
-            ],
-            "custom_data": {},
-            "ros_distro": os.environ.get("ROS_DISTRO", ""),
-        }
+        topics = [{"name": s.topic, "type": s.msg_type, "qos": s.qos,
+                   "hash": TYPE_HASHES.get(s.msg_type, ""), "count": s.count,
+                   "first_ns": s.first_ns, "last_ns": s.last_ns}
+                  for s in self._topics.values()]
+        return bag_metadata(topics, [{"path": self.mcap_path.name, "count": sum(
+            t["count"] for t in topics), "first_ns": min(
+            (t["first_ns"] for t in topics if t["count"]), default=0), "last_ns": max(
+            (t["last_ns"] for t in topics if t["count"]), default=0)}])
 
     def __enter__(self) -> RecordingWriter:
         return self
