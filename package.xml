@@ -22,6 +22,9 @@
   <!-- keys defined in rosdep/xbridge_ros.yaml (pip packages without a rosdistro key) -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
+  <!-- chunk compression of the MCAP files, imported through mcap (zstd written, lz4 read) -->
+  <exec_depend>python3-zstandard-pip</exec_depend>
+  <exec_depend>python3-lz4-pip</exec_depend>
 
   <test_depend>builtin_interfaces</test_depend>
   <test_depend>python3-pytest</test_depend>

@@ -50,6 +50,10 @@ setup(
             "rosbags>=0.10",
             "opensim>=4.5",
             "colcon-core",
+            # `colcon build --packages-select` and `install/setup.bash` (the README's
+            # workspace commands)
+            "colcon-package-selection",
+            "colcon-bash",
             "colcon-ros",
             "colcon-python-setup-py",
             "ros-ament-package",

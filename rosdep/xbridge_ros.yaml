@@ -8,6 +8,12 @@ python3-mcap-pip:
 python3-mcap-ros2-support-pip:
   debian: {pip: {packages: [mcap-ros2-support]}}
   ubuntu: {pip: {packages: [mcap-ros2-support]}}
+python3-zstandard-pip:
+  debian: {pip: {packages: [zstandard]}}
+  ubuntu: {pip: {packages: [zstandard]}}
+python3-lz4-pip:
+  debian: {pip: {packages: [lz4]}}
+  ubuntu: {pip: {packages: [lz4]}}
 python3-ruff-pip:
   debian: {pip: {packages: [ruff]}}
   ubuntu: {pip: {packages: [ruff]}}

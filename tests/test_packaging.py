@@ -70,6 +70,28 @@ def source_files() -> list[str]:
             if p.is_file() and not skip & set(p.relative_to(ROOT).parts)]
 
 
+def readme_workspace_commands() -> tuple[list[str], str]:
+    """The README's documented ``colcon build ...`` arguments and the setup script it
+    sources (``cd ~/ros2_ws && colcon build --packages-select xbridge_ros && source
+    install/setup.bash``)."""
+    text = (ROOT / "README.md").read_text()
+    line = next(ln for ln in text.splitlines() if "colcon build" in ln)
+    parts = [p.strip() for p in line.split("&&")]
+    build = next(p for p in parts if p.startswith("colcon build")).split()
+    setup = next(p for p in parts if p.startswith("source ")).split()[1]
+    return build, setup
+
+
+def test_readme_documents_a_package_selecting_build_and_bash_setup():
+    build, setup = readme_workspace_commands()
+    assert build[:2] == ["colcon", "build"] and "--packages-select" in build
+    assert build[build.index("--packages-select") + 1] == "xbridge_ros"
+    assert setup == "install/setup.bash"
+    # the extensions these need are installed by the project's own files (the test extra)
+    text = (ROOT / "setup.py").read_text()
+    assert '"colcon-package-selection"' in text and '"colcon-bash"' in text
+
+
 @pytest.fixture(scope="module")
 def colcon_ws(tmp_path_factory):
     if shutil.which("colcon", path=str(Path(sys.executable).parent)) is None:
@@ -82,17 +104,29 @@ def colcon_ws(tmp_path_factory):
         shutil.copy2(ROOT / rel, dest)
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    # (a sibling package that --packages-select must leave alone)
+    other = ws / "src" / "not_selected"
+    other.mkdir()
+    (other / "package.xml").write_text(
+        '<?xml version="1.0"?>\n<package format="3"><name>not_selected</name>'
+        "<version>0.0.0</version><description>d</description>"
+        '<maintainer email="a@b.c">m</maintainer><license>MIT</license>'
+        "<export><build_type>ament_python</build_type></export></package>\n")
+    # exactly the README's command, run in the workspace root
+    build, _setup = readme_workspace_commands()
     proc = subprocess.run(
-        [str(Path(sys.executable).parent / "colcon"), "build", "--base-paths", "src"],
+        [str(Path(sys.executable).parent / "colcon"), *build[1:]],
         cwd=ws, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert not (ws / "install" / "not_selected").exists()
     return ws
 
 
 def sourced_env(ws: Path) -> dict[str, str]:
-    """The environment after `. install/setup.sh` (what users get from sourcing)."""
-    script = f". '{ws}/install/setup.sh' && env -0"
-    out = subprocess.run(["sh", "-c", script], capture_output=True, check=True,
+    """The environment after `source install/setup.bash` (the README's command)."""
+    _build, setup = readme_workspace_commands()
+    script = f"cd '{ws}' && source {setup} && env -0"
+    out = subprocess.run(["bash", "-c", script], capture_output=True, check=True,
                          env={**os.environ, "AMENT_PREFIX_PATH": sys.prefix}).stdout
     env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
