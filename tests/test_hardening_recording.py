@@ -100,3 +100,40 @@ def test_damage_in_a_footer_or_summary_is_not_reported_as_a_killed_writer(tmp_pa
         assert "truncated" not in msg and "killed" not in msg, (what, msg)
     f.write_bytes(data[:footer + 5])  # cut inside the footer: a writer killed at close
     assert read_recording(f).truncated
+
+
+def test_per_topic_offered_qos_as_rosbag2_records_it(tmp_path) -> None:
+    """Command topics get the publishers' offered QoS (as the graph reports them), the
+    others the writer's default; recorded in the channel metadata and metadata.yaml."""
+    from types import SimpleNamespace
+
+    import yaml
+
+    from xbridge_ros.recording.qos import qos_from_endpoints, qos_profile
+    from xbridge_ros.recording.recorder import McapRecorder
+
+    best = SimpleNamespace(history="keep_last", depth=5, reliability="best_effort",
+                           durability="volatile", deadline=0, lifespan=0,
+                           liveliness="automatic", liveliness_lease_duration=0,
+                           avoid_ros_namespace_conventions=False)
+    pubs = [SimpleNamespace(qos_profile=best), SimpleNamespace(qos_profile=best)]
+    assert [p["reliability"] for p in qos_from_endpoints(pubs)] == ["best_effort"] * 2
+    assert qos_from_endpoints([])[0]["reliability"] == "reliable"
+    rec = McapRecorder(tmp_path / "run", {"k": "v"},
+                       command_topics={"activation": "/m/activation"},
+                       output_topics={"force": "/m/force"}, applied_topic="/m/applied",
+                       area_m2=lambda: 0.0, qos=qos_profile(depth=7),
+                       command_qos={"/m/activation": qos_from_endpoints(pubs)})
+    rec.close()
+    got = read_recording(tmp_path / "run").channel_metadata
+    act = yaml.safe_load(got["/m/activation"]["offered_qos_profiles"])
+    force = yaml.safe_load(got["/m/force"]["offered_qos_profiles"])
+    assert [p["reliability"] for p in act] == ["best_effort", "best_effort"]
+    assert [(p["reliability"], p["depth"]) for p in force] == [("reliable", 7)]
+    info = yaml.safe_load((tmp_path / "run" / "metadata.yaml").read_text())
+    topics = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+              for t in info["rosbag2_bagfile_information"]["topics_with_message_count"]}
+    assert len(topics["/m/activation"]) == 2 and topics["/m/force"][0]["depth"] == 7
+    with pytest.raises(ValueError, match="not in topics"):
+        RecordingWriter(tmp_path / "x.mcap", {"/a": "std_msgs/msg/Float64"},
+                        topic_qos={"/b": None})

@@ -89,6 +89,15 @@ def qos_list(qos: Any) -> list[dict[str, Any]]:
 
 
 
+def qos_from_endpoints(endpoints: Any) -> list[dict[str, Any]]:
+    """The offered QoS profiles rosbag2 records for a subscribed topic: one per publisher
+    as the ROS graph reports them (``node.get_publishers_info_by_topic(topic)``, a
+    sequence of TopicEndpointInfo, duck-typed: each has ``qos_profile``). An empty graph
+    gives the default profile (rosbag2 then falls back to its default as well)."""
+    profiles = [qos_profile_from_rclpy(e.qos_profile) for e in endpoints]
+    return profiles or [dict(DEFAULT_QOS_PROFILE)]
+
+
 def qos_profiles_yaml(qos: Any = None) -> str:
     """Return the ``offered_qos_profiles`` channel-metadata text (a YAML list, rosbag2 form).
 

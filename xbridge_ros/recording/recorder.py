@@ -220,6 +220,10 @@ class McapRecorder:
         applied_topic: resolved name of the applied channel.
         area_m2: returns the current ``cross_section_area_m2``, m^2.
         qos: offered QoS of the node's topics (an rclpy QoSProfile or a profile dict).
+        command_qos: offered QoS recorded for command topics, ``{resolved name: qos}``
+            (rosbag2 records the publishers' offered profiles of a subscribed topic: pass
+            ``qos_from_endpoints(node.get_publishers_info_by_topic(name))``); a command
+            topic not in it gets ``qos``.
         resolve: resolves a command topic not in ``command_topics`` (a later mode).
         on_error: called once with a one-line message if writing fails; the recorder then
             closes its file and ignores further calls.
@@ -232,6 +236,7 @@ class McapRecorder:
     def __init__(self, path: str | Path, metadata: Mapping[str, str], *,
                  command_topics: Mapping[str, str], output_topics: Mapping[str, str],
                  applied_topic: str, area_m2: Callable[[], float], qos: Any = None,
+                 command_qos: Mapping[str, Any] | None = None,
                  resolve: Callable[[str], str] | None = None,
                  on_error: Callable[[str], None] | None = None,
                  flush_interval_s: float = 0.5) -> None:
@@ -245,7 +250,8 @@ class McapRecorder:
         topics.update({name: OUTPUT_TYPES[k] for k, name in self._out.items()})
         topics[applied_topic] = FLOAT64_MULTI_ARRAY
         self.writer = RecordingWriter(path, topics, metadata={METADATA_NAME: dict(metadata)},
-                                      qos=qos, flush_interval_s=flush_interval_s)
+                                      qos=qos, topic_qos=dict(command_qos or {}),
+                                      flush_interval_s=flush_interval_s)
         self.path = self.writer.bag_dir or self.writer.mcap_path
         self.failed: str | None = None
         self._outputs = tuple((k, name, OUTPUT_TYPES[k] == BOOL) for k, name in self._out.items())

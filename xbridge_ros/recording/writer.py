@@ -70,6 +70,9 @@ class RecordingWriter:
             flushed to the OS at open time. The name ``rosbag2`` is reserved.
         qos: default offered QoS for topics (see :func:`qos_profiles_yaml`); ``None`` means
             reliable / volatile / keep-last depth 10.
+        topic_qos: offered QoS of particular topics of ``topics``, ``{topic: qos}`` (any
+            form :func:`qos_list` takes, e.g. the publishers' profiles of a subscribed topic
+            from :func:`~xbridge_ros.recording.qos.qos_from_endpoints`, as rosbag2 records).
         flush_interval_s: maximum wall time in seconds between chunk flushes to the OS.
         layout: ``"bag"``, ``"file"`` or ``"auto"`` (``"file"`` iff ``path`` ends in .mcap).
         compression: chunk compression, ``"zstd"``, ``"lz4"`` or ``"none"``.
@@ -90,6 +93,7 @@ class RecordingWriter:
         *,
         metadata: Mapping[str, Mapping[str, str]] | None = None,
         qos: Any = None,
+        topic_qos: Mapping[str, Any] | None = None,
         flush_interval_s: float = 0.5,
         layout: str = "auto",
         compression: str | None = "zstd",
@@ -118,6 +122,10 @@ class RecordingWriter:
         for topic, msg_type in (topics or {}).items():
             if normalize_type(msg_type) not in ENCODERS:
                 raise RecordingError(f"unsupported message type {msg_type} for {topic!r}")
+        for topic, profile in (topic_qos or {}).items():
+            if topic not in (topics or {}):
+                raise ValueError(f"topic_qos names {topic!r}, which is not in topics")
+            qos_list(profile)  # TypeError for an unsupported form, before the file exists
         self.flush_interval_s = float(flush_interval_s)
         self.messages_dropped = 0
         self._default_qos = qos_list(qos)
@@ -154,7 +162,7 @@ class RecordingWriter:
             for name, data in extra.items():
                 self._mcap.add_metadata(name, data)
             for topic, msg_type in (topics or {}).items():
-                self._add_topic_locked(topic, msg_type, None)
+                self._add_topic_locked(topic, msg_type, (topic_qos or {}).get(topic))
             self._fp.flush()
             if fsync:
                 os.fsync(self._fp.fileno())
