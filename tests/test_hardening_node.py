@@ -172,3 +172,18 @@ def test_a_full_disk_stops_the_recording_not_the_node(ros_context, spinner, tmp_
         assert files, list(disk_b.iterdir())
         rec = read_recording(files[0])
         assert rec.truncated and rec.message_count > 1000
+
+
+@pytest.mark.ros
+def test_a_non_utf8_params_file_is_one_line_and_exit_2(ros_domain, tmp_path) -> None:
+    import subprocess
+
+    from conftest import installed_executable
+
+    bad = tmp_path / "latin1.yaml"
+    bad.write_bytes(b"preset: th\xe9sis\n")
+    r = subprocess.run([installed_executable("muscle_node"), "--ros-args", "-p",
+                        f"params_file:={bad}"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    errors = [ln for ln in r.stderr.splitlines() if "error" in ln]
+    assert len(errors) == 1 and "not UTF-8" in errors[0] and "Traceback" not in r.stderr
