@@ -43,6 +43,8 @@ setup(
             "ros-ament-index-python",
         ],
         "fast": ["numba>=0.59"],
+        # optional: xbridge simulate reads/writes *.parquet (much faster than CSV)
+        "parquet": ["pyarrow>=14"],
         "test": [
             "pytest>=7",
             "hypothesis>=6",
@@ -55,6 +57,7 @@ setup(
             "colcon-package-selection",
             "colcon-bash",
             "colcon-ros",
+            "pyarrow>=14",
             "colcon-python-setup-py",
             "ros-ament-package",
         ],

@@ -72,17 +72,33 @@ def main() -> None:
         p = read_protocol_csv(proto)
         assert np.array_equal(p.f_act, fa) and np.array_equal(p.cmd_length, L)
         assert np.array_equal(baseline_read(proto)[:, 2], p.cmd_length)
-        r_new = best(lambda: read_protocol_csv(proto))
-        r_old = best(lambda: baseline_read(proto))
         out_new, out_old = Path(tmp) / "a.csv", Path(tmp) / "b.csv"
-        w_new = best(lambda: write_result_csv(out_new, t, res))
-        w_old = best(lambda: baseline_write(out_old, t, res))
+        r_new = r_old = w_new = w_old = float("inf")
+        for _ in range(3):  # alternated, best of 3: fairer on a shared machine
+            r_new = min(r_new, best(lambda: read_protocol_csv(proto), 1))
+            r_old = min(r_old, best(lambda: baseline_read(proto), 1))
+            w_new = min(w_new, best(lambda: write_result_csv(out_new, t, res), 1))
+            w_old = min(w_old, best(lambda: baseline_write(out_old, t, res), 1))
         assert out_new.read_bytes() == out_old.read_bytes()
         print(f"{n} rows (3 columns in, 10 out); best of 3")
         print(f"read   per-row csv {r_old / n * 1e6:6.2f} us/row   vectorised "
               f"{r_new / n * 1e6:6.2f} us/row   x{r_old / r_new:.1f}")
         print(f"write  per-row csv {w_old / n * 1e6:6.2f} us/row   vectorised "
               f"{w_new / n * 1e6:6.2f} us/row   x{w_old / w_new:.1f}")
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            from xbridge_ros.core.protocol_io import read_protocol, write_result
+        except ImportError:
+            print("parquet: pyarrow is not installed")
+        else:
+            pp = Path(tmp) / "p.parquet"
+            pq.write_table(pa.table({"t": t, "f_act": fa, "cmd_length": L}), pp)
+            rp = best(lambda: read_protocol(pp))
+            wp = best(lambda: write_result(Path(tmp) / "o.parquet", t, res))
+            print(f"parquet read {rp / n * 1e6:6.2f} us/row (x{r_old / rp:.0f} vs per-row csv)"
+                  f"   write {wp / n * 1e6:6.2f} us/row (x{w_old / wp:.0f})")
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "xbridge_ros.cli.main", "simulate", str(proto),
                         "-o", str(Path(tmp) / "o.csv")], check=True, capture_output=True)

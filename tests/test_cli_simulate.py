@@ -180,3 +180,24 @@ def test_rows_refused_by_the_fast_reader_get_the_per_row_message(tmp_path):
               "0.001,1,1160,x\n")
     p = read_protocol_csv(f)  # a quoted comma in an ignored column, a blank line
     assert list(p.t) == [0.0, 0.001]
+
+
+def test_parquet_in_and_out_is_exact_and_matches_csv(tmp_path):
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.parquet as pq
+
+    t, fa, L = make_protocol(tmp_path / "p.csv", n=300)
+    pq.write_table(pa.table({"t": t, "f_act": fa, "cmd_length": L, "note": ["x"] * 300}),
+                   tmp_path / "p.parquet")
+    assert main(["simulate", str(tmp_path / "p.parquet"), "-o", str(tmp_path / "o.parquet")]) == 0
+    assert main(["simulate", str(tmp_path / "p.csv"), "-o", str(tmp_path / "o.csv")]) == 0
+    got = pq.read_table(tmp_path / "o.parquet")
+    rows = read_rows(tmp_path / "o.csv")
+    assert got.num_rows == len(rows) == 300
+    for k in ("force", "hs_length", "t"):
+        assert np.array_equal(got.column(k).to_numpy(), [float(r[k]) for r in rows])
+    assert got.column("slack").to_pylist() == [int(r["slack"]) for r in rows]
+    pq.write_table(pa.table({"t": t, "f_act": fa}), tmp_path / "bad.parquet")
+    assert main(["simulate", str(tmp_path / "bad.parquet"), "-o", str(tmp_path / "x.csv")]) == 2
+    (tmp_path / "junk.parquet").write_bytes(b"PAR1 not really")
+    assert main(["simulate", str(tmp_path / "junk.parquet"), "-o", str(tmp_path / "x.csv")]) == 2

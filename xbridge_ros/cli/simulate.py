@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.params import HalfSarcomereParams, preset, preset_names
-from ..core.protocol_io import read_protocol_csv, write_result_csv
+from ..core.protocol_io import read_protocol, write_result
 from ..core.simulate import simulate
 from .errors import UserError
 
@@ -48,8 +48,10 @@ def add_parser(sub) -> None:
                     "force_active, force_passive, f_overlap, f_act, slack as 0/1; forces in "
                     "N m^-2, lengths in nm).")
     p.add_argument("protocol", metavar="PROTOCOL.csv|BAG",
-                   help="protocol CSV, or a .mcap file / rosbag2 directory of commands")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.csv")
+                   help="protocol CSV (or .parquet, with pyarrow), or a .mcap file / "
+                        "rosbag2 directory of commands")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.csv",
+                   help="output CSV (or .parquet, with pyarrow: much faster to write)")
     p.add_argument("--dt", type=float, default=None, metavar="S",
                    help="bags only: model time step, s (default 0.001, muscle_node's dt_s)")
     p.add_argument("--activation-channel", default="", metavar="TOPIC",
@@ -128,15 +130,15 @@ def run(args: argparse.Namespace) -> int:
         for note in notes:
             print(f"xbridge simulate: {note}", file=sys.stderr)
         result = simulate(params, dt, fa, cmd)
-        write_result_csv(args.output, result["t"], result)
+        write_result(args.output, result["t"], result)
         print(f"wrote {len(fa)} rows (dt = {dt:g} s, commands of {args.protocol}) to "
               f"{args.output}")
         return 0
     if args.dt is not None or args.activation_channel or args.length_channel:
         raise UserError("--dt, --activation-channel and --length-channel are for bags; a "
                         "protocol CSV has its own step")
-    proto = read_protocol_csv(args.protocol)
+    proto = read_protocol(args.protocol)
     result = simulate(params, proto.dt_s, proto.f_act, proto.cmd_length)
-    write_result_csv(args.output, proto.t, result)
+    write_result(args.output, proto.t, result)
     print(f"wrote {len(proto.t)} rows (dt = {proto.dt_s:g} s) to {args.output}")
     return 0
