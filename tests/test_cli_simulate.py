@@ -201,3 +201,11 @@ def test_parquet_in_and_out_is_exact_and_matches_csv(tmp_path):
     assert main(["simulate", str(tmp_path / "bad.parquet"), "-o", str(tmp_path / "x.csv")]) == 2
     (tmp_path / "junk.parquet").write_bytes(b"PAR1 not really")
     assert main(["simulate", str(tmp_path / "junk.parquet"), "-o", str(tmp_path / "x.csv")]) == 2
+
+
+def test_a_non_utf8_protocol_yaml_to_xbridge_experiment_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "latin1.yaml"
+    bad.write_bytes(b"name: d\xe9mo\n")
+    assert main(["experiment", str(bad), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not UTF-8" in err[0]

@@ -43,6 +43,11 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, ParameterError, ProtocolError, ModelInputError) as exc:
         print(f"xbridge {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except UnicodeDecodeError as exc:  # a text input file that is not UTF-8 (a safety net:
+        # the readers name the file themselves where they can)
+        print(f"xbridge {args.command}: error: an input file is not UTF-8 text: {exc}",
+              file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"xbridge {args.command}: interrupted", file=sys.stderr)
         return 130
