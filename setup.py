@@ -45,6 +45,8 @@ setup(
             "ros-ament-index-python",
         ],
         "fast": ["numba>=0.59"],
+        # optional: xbridge simulate reads/writes *.parquet (much faster than CSV)
+        "parquet": ["pyarrow>=14"],
         "test": [
             "pytest>=7",
             "hypothesis>=6",
@@ -52,7 +54,12 @@ setup(
             "rosbags>=0.10",
             "opensim>=4.5",
             "colcon-core",
+            # `colcon build --packages-select` and `install/setup.bash` (the README's
+            # workspace commands)
+            "colcon-package-selection",
+            "colcon-bash",
             "colcon-ros",
+            "pyarrow>=14",
             "colcon-python-setup-py",
             "ros-ament-package",
         ],
@@ -60,8 +67,9 @@ setup(
     zip_safe=True,
     entry_points={
         "console_scripts": [
-            "muscle_node = xbridge_ros.ros.muscle_node:main",
-            "protocol_player = xbridge_ros.ros.protocol_player:main",
+            # stop handlers before the node module (and rclpy) are imported: node_process
+            "muscle_node = xbridge_ros.ros.node_process:muscle_node_main",
+            "protocol_player = xbridge_ros.ros.node_process:protocol_player_main",
             "xbridge = xbridge_ros.cli.main:main",
         ],
     },

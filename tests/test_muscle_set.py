@@ -225,3 +225,45 @@ def test_stamped_commands_apply_at_their_stamp_and_replay(ros_context, spinner,
     assert not result.published.all() and result.published.sum() == 8
     devs, _ = verify(rec, info, result)
     assert all(d.mismatches == 0 and d.compared == 8 for d in devs), devs
+
+
+@pytest.mark.ros
+def test_recorded_command_channels_carry_their_publishers_qos(ros_context, spinner,
+                                                              tmp_path) -> None:
+    """As rosbag2 does: a command channel records the QoS its publishers offer (here a
+    best-effort publisher of depth 7), not the node's own subscription profile."""
+    import yaml
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+
+    from xbridge_ros.recording import read_recording
+    from xbridge_ros.ros.muscle_node import MuscleNode
+
+    node = MuscleNode(context=ros_context, namespace="/q", parameter_overrides=[
+        Parameter("record_path", value=str(tmp_path / "q.mcap")),
+        Parameter("use_sim_time", value=True)])
+    probe = SimTimeProbe(ros_context, "/q", (), ("force",), name="qos_probe")
+    pub = probe.node.create_publisher(
+        Float64, "/q/activation",
+        QoSProfile(depth=7, reliability=ReliabilityPolicy.BEST_EFFORT))
+    probe.start(spinner, node, 10**9, pause_s=0.02)
+    end = time.monotonic() + 5
+    while pub.get_subscription_count() == 0 and time.monotonic() < end:
+        time.sleep(0.02)
+    probe.call_record(False)  # the start-up recording began before the publisher existed
+    message = probe.call_record(True)  # to q_1.mcap, with the publisher in the graph
+    pub.publish(Float64(data=0.5))
+    probe.tick(10**9 + 10**6)
+    probe.call_record(False)
+    path = message.split("recording to ", 1)[1].strip()
+    rec = read_recording(path)
+    qos = yaml.safe_load(rec.channel_metadata["/q/activation"]["offered_qos_profiles"])
+    # one profile, the publisher's (the graph reports no history depth: 0, as in rosbag2)
+    assert [(q["reliability"], q["depth"]) for q in qos] == [("best_effort", 0)]
+    assert path.endswith("q_1.mcap")
+    out = yaml.safe_load(rec.channel_metadata["/q/force"]["offered_qos_profiles"])
+    assert out[0]["reliability"] == "reliable"
+    node.close()
+    spinner.executor.remove_node(node)
+    node.destroy_node()

@@ -12,11 +12,11 @@ import argparse
 import sys
 
 from .. import __version__
-from . import demo, experiment, replay, simulate
+from . import demo, experiment, recover, replay, simulate
 from .errors import UserError
 
 #: The subcommand modules, in help order.
-SUBCOMMANDS = (simulate, experiment, replay, demo)
+SUBCOMMANDS = (simulate, experiment, replay, recover, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -42,6 +42,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (UserError, ParameterError, ProtocolError, ModelInputError) as exc:
         print(f"xbridge {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except UnicodeDecodeError as exc:  # a text input file that is not UTF-8 (a safety net:
+        # the readers name the file themselves where they can)
+        print(f"xbridge {args.command}: error: an input file is not UTF-8 text: {exc}",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"xbridge {args.command}: interrupted", file=sys.stderr)

@@ -16,10 +16,9 @@ from .cdr import ENCODERS
 from .errors import RecordingError
 from .msgdefs import SUPPORTED_TYPES, TYPE_HASHES, normalize_type, schema_text
 from .qos import qos_list
-from .rosbag2_yaml import dump_yaml
+from .rosbag2_yaml import ROSBAG2_METADATA_VERSION, bag_metadata, dump_yaml
 
-#: Version of the rosbag2 bag metadata (``metadata.yaml``) written.
-ROSBAG2_METADATA_VERSION = 9
+__all__ = ["ROSBAG2_METADATA_VERSION", "RecordingWriter"]
 
 def _finish_chunk(writer: Writer) -> None:
     """Make the MCAP writer close its current chunk and hand all bytes to the output stream.
@@ -71,6 +70,9 @@ class RecordingWriter:
             flushed to the OS at open time. The name ``rosbag2`` is reserved.
         qos: default offered QoS for topics (see :func:`qos_profiles_yaml`); ``None`` means
             reliable / volatile / keep-last depth 10.
+        topic_qos: offered QoS of particular topics of ``topics``, ``{topic: qos}`` (any
+            form :func:`qos_list` takes, e.g. the publishers' profiles of a subscribed topic
+            from :func:`~xbridge_ros.recording.qos.qos_from_endpoints`, as rosbag2 records).
         flush_interval_s: maximum wall time in seconds between chunk flushes to the OS.
         layout: ``"bag"``, ``"file"`` or ``"auto"`` (``"file"`` iff ``path`` ends in .mcap).
         compression: chunk compression, ``"zstd"``, ``"lz4"`` or ``"none"``.
@@ -91,6 +93,7 @@ class RecordingWriter:
         *,
         metadata: Mapping[str, Mapping[str, str]] | None = None,
         qos: Any = None,
+        topic_qos: Mapping[str, Any] | None = None,
         flush_interval_s: float = 0.5,
         layout: str = "auto",
         compression: str | None = "zstd",
@@ -119,6 +122,10 @@ class RecordingWriter:
         for topic, msg_type in (topics or {}).items():
             if normalize_type(msg_type) not in ENCODERS:
                 raise RecordingError(f"unsupported message type {msg_type} for {topic!r}")
+        for topic, profile in (topic_qos or {}).items():
+            if topic not in (topics or {}):
+                raise ValueError(f"topic_qos names {topic!r}, which is not in topics")
+            qos_list(profile)  # TypeError for an unsupported form, before the file exists
         self.flush_interval_s = float(flush_interval_s)
         self.messages_dropped = 0
         self._default_qos = qos_list(qos)
@@ -130,6 +137,8 @@ class RecordingWriter:
         self._topics: dict[str, _Topic] = {}
         self._schema_ids: dict[str, int] = {}
         self._message_count = 0
+        #: One line saying why writing stopped (an OSError such as a full disk), or None.
+        self.failed: str | None = None
 
         existing = [p for p in (self.mcap_path, self.metadata_yaml_path) if p and p.exists()]
         if existing and not overwrite:
@@ -153,12 +162,16 @@ class RecordingWriter:
             for name, data in extra.items():
                 self._mcap.add_metadata(name, data)
             for topic, msg_type in (topics or {}).items():
-                self._add_topic_locked(topic, msg_type, None)
+                self._add_topic_locked(topic, msg_type, (topic_qos or {}).get(topic))
             self._fp.flush()
             if fsync:
                 os.fsync(self._fp.fileno())
+        except OSError as exc:
+            _close_quietly(self._fp)
+            raise RecordingError(
+                f"cannot create recording {self.mcap_path}: {_reason(exc)}") from None
         except BaseException:
-            self._fp.close()
+            _close_quietly(self._fp)
             raise
         self._state = _OPEN
         self._next_flush = self._clock() + self.flush_interval_s
@@ -197,6 +210,8 @@ class RecordingWriter:
             self._begin_call()
             try:
                 self._add_topic_locked(topic, msg_type, qos)
+            except OSError as exc:
+                self._io_failed(exc)
             finally:
                 self._end_call()
 
@@ -248,9 +263,12 @@ class RecordingWriter:
                 if self._state is not _OPEN:
                     self.messages_dropped += 1
                     return
-                self._write_locked(topic, log_time_ns, value, publish_time_ns)
-                if self._clock() >= self._next_flush:
-                    self._flush_locked()
+                try:
+                    self._write_locked(topic, log_time_ns, value, publish_time_ns)
+                    if self._clock() >= self._next_flush:
+                        self._flush_locked()
+                except OSError as exc:
+                    self._io_failed(exc)
             finally:
                 self._end_call()
 
@@ -269,10 +287,13 @@ class RecordingWriter:
                 if self._state is not _OPEN:
                     self.messages_dropped += sum(1 for _ in pairs)
                     return
-                for topic, value in pairs:
-                    self._write_locked(topic, log_time_ns, value, None)
-                if self._clock() >= self._next_flush:
-                    self._flush_locked()
+                try:
+                    for topic, value in pairs:
+                        self._write_locked(topic, log_time_ns, value, None)
+                    if self._clock() >= self._next_flush:
+                        self._flush_locked()
+                except OSError as exc:
+                    self._io_failed(exc)
             finally:
                 self._end_call()
 
@@ -321,6 +342,8 @@ class RecordingWriter:
             try:
                 self._mcap.add_metadata(name, checked[name])
                 self._fp.flush()
+            except OSError as exc:
+                self._io_failed(exc)
             finally:
                 self._end_call()
 
@@ -334,7 +357,10 @@ class RecordingWriter:
             try:
                 if self._state is not _OPEN or self._clock() < self._next_flush:
                     return False
-                self._flush_locked()
+                try:
+                    self._flush_locked()
+                except OSError as exc:
+                    self._io_failed(exc)
                 return True
             finally:
                 self._end_call()
@@ -348,8 +374,22 @@ class RecordingWriter:
             try:
                 if self._state is _OPEN:
                     self._flush_locked()
+            except OSError as exc:
+                self._io_failed(exc)
             finally:
                 self._end_call()
+
+    def _io_failed(self, exc: OSError) -> None:
+        """An OSError (e.g. ``[Errno 28]`` on a full disk) while writing (lock held): stop
+        for good without writing anything more (a footer after a cut record would make the
+        file unreadable), close the file, raise one-line RecordingError. What reached the
+        disk stays readable up to its last complete chunk (``truncated``)."""
+        self._state = _CLOSED
+        self._close_requested = False
+        _close_quietly(self._fp)
+        self.failed = (f"cannot write recording {self.mcap_path}: {_reason(exc)}; it is "
+                       f"readable up to its last complete chunk (xbridge recover repairs it)")
+        raise RecordingError(self.failed) from None
 
     def _flush_locked(self) -> None:
         _finish_chunk(self._mcap)
@@ -392,57 +432,51 @@ class RecordingWriter:
             if self.metadata_yaml_path is not None:
                 text = dump_yaml({"rosbag2_bagfile_information": self._bag_metadata()}) + "\n"
                 tmp = self.metadata_yaml_path.with_name("metadata.yaml.tmp")
-                tmp.write_text(text, encoding="utf-8")
-                os.replace(tmp, self.metadata_yaml_path)
+                try:
+                    tmp.write_text(text, encoding="utf-8")
+                    os.replace(tmp, self.metadata_yaml_path)
+                except OSError:
+                    tmp.unlink(missing_ok=True)
+                    raise
         except OSError as exc:
-            raise RecordingError(f"cannot finish recording {self.mcap_path}: {exc}") from None
+            _close_quietly(self._fp)
+            self.failed = (f"cannot finish recording {self.mcap_path}: {_reason(exc)}; it "
+                           f"is readable up to its last complete chunk (xbridge recover "
+                           f"repairs it)")
+            raise RecordingError(self.failed) from None
 
     def _bag_metadata(self) -> dict[str, Any]:
         """rosbag2 BagMetadata (version 9) of what was written; times in ns."""
-        firsts = [s.first_ns for s in self._topics.values() if s.count]
-        start = min(firsts) if firsts else 0
-        end = max((s.last_ns for s in self._topics.values() if s.count), default=0)
-        duration = end - start if firsts else 0
-        name = self.mcap_path.name
-        return {
-            "version": ROSBAG2_METADATA_VERSION,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": self._message_count,
-            "topics_with_message_count": [
-                {
-                    "topic_metadata": {
-                        "name": s.topic,
-                        "type": s.msg_type,
-                        "serialization_format": "cdr",
-                        "offered_qos_profiles": s.qos,
-                        "type_description_hash": TYPE_HASHES.get(s.msg_type, ""),
-                    },
-                    "message_count": s.count,
-                }
-                for s in self._topics.values()
-            ],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [name],
-            "files": [
-                {
-                    "path": name,
-                    "starting_time": {"nanoseconds_since_epoch": start},
-                    "duration": {"nanoseconds": duration},
-                    "message_count": self._message_count,
-                }
-            ],
-            "custom_data": {},
-            "ros_distro": os.environ.get("ROS_DISTRO", ""),
-        }
+        topics = [{"name": s.topic, "type": s.msg_type, "qos": s.qos,
+                   "hash": TYPE_HASHES.get(s.msg_type, ""), "count": s.count,
+                   "first_ns": s.first_ns, "last_ns": s.last_ns}
+                  for s in self._topics.values()]
+        return bag_metadata(topics, [{"path": self.mcap_path.name, "count": sum(
+            t["count"] for t in topics), "first_ns": min(
+            (t["first_ns"] for t in topics if t["count"]), default=0), "last_ns": max(
+            (t["last_ns"] for t in topics if t["count"]), default=0)}])
 
     def __enter__(self) -> RecordingWriter:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
         self.close()
+
+
+def _reason(exc: OSError) -> str:
+    """``[Errno 28] No space left on device``: one line, without the file name."""
+    if exc.errno is not None and exc.strerror:
+        return f"[Errno {exc.errno}] {exc.strerror}"
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
+def _close_quietly(fp: Any) -> None:
+    """Close ``fp``; a failing flush of its buffer (the disk is still full) is ignored
+    (``BufferedWriter.close`` closes the descriptor even then)."""
+    try:
+        fp.close()
+    except OSError:
+        pass
 
 
 def _check_metadata(metadata: Mapping[str, Mapping[str, str]]) -> dict[str, dict[str, str]]:

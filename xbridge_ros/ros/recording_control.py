@@ -5,7 +5,8 @@
 metadata of the node's muscle loop (so a recording started mid-run replays exactly),
 attaches it to the node's recorder hooks, flushes it on a steady-clock timer (so a run
 whose clock stands still is still on disk), and closes it on ``~/record`` false or
-shutdown.
+shutdown. Command channels carry the QoS their publishers offer, as the graph reports
+them when the recording starts (what rosbag2 records); outputs the node's own.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from std_srvs.srv import SetBool
 
 from .. import __version__
 from ..recording import RecordingError
+from ..recording.qos import qos_from_endpoints
 from ..recording.recorder import McapRecorder, free_path, run_metadata
 from ..runtime.loop import MuscleLoop
 
@@ -88,7 +90,10 @@ class RecordingControl:
         rec = McapRecorder(target, meta, command_topics=commands, output_topics=self._outputs,
                            applied_topic=applied, area_m2=lambda: loop.area_m2,
                            qos=self._qos, resolve=node.resolve_topic_name,
-                           on_error=log.error, muscles=channels)
+                           on_error=log.error, muscles=channels,
+                           command_qos={name: qos_from_endpoints(
+                               node.get_publishers_info_by_topic(name))
+                               for name in commands.values()})
         self.recorder = rec
         node.add_recorder(rec)
         # writes only happen on ticks and commands; flush also while the clock stands still
