@@ -23,6 +23,12 @@ half-sarcomere-steps/s at 1000 cells on one core.
 
 Usage: ``source scripts/env.sh; python benchmarks/bench_model.py [--quick]``
 (``--quick``: fewer steps and repeats, about a minute; the full run takes a few).
+
+Before/after on a shared machine: ``--against REV`` (a git revision, or a directory
+holding ``xbridge_ros/core``) loads that tree's core beside this one, as a package of
+its own, and times both in the same process, interleaved round by round, in CPU time
+(``time.process_time``): other jobs on the machine then slow both alike, which
+separate runs of this script under a changing load do not.
 """
 
 from __future__ import annotations
@@ -305,11 +311,89 @@ def fmt(v: float) -> str:
     return f"{v:.3g}"
 
 
+# ----------------------------------------------------- before/after, one process
+def load_core_from(rev_or_dir: str):
+    """The ``model`` module of another tree's xbridge_ros/core, imported as a package of
+    its own (a temporary copy: its numba cache stays there)."""
+    import importlib
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_model_against_"))
+    src = Path(rev_or_dir)
+    if (src / "xbridge_ros" / "core").is_dir():
+        shutil.copytree(src / "xbridge_ros" / "core", tmp / "against_core")
+    else:
+        root = Path(__file__).resolve().parents[1]
+        archive = subprocess.run(["git", "-C", str(root), "archive", rev_or_dir,
+                                  "xbridge_ros/core"], capture_output=True, check=True)
+        subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive.stdout, check=True)
+        (tmp / "xbridge_ros" / "core").rename(tmp / "against_core")
+    sys.path.insert(0, str(tmp))
+    return importlib.import_module("against_core.model")
+
+
+def bench_against(other, rounds: int) -> None:
+    """Print CPU microseconds per half-sarcomere-step, this tree against another."""
+    import xbridge_ros.core.model as this
+
+    T = 1000
+    k = np.arange(T)
+    cases = {
+        "numba step() isometric": ("step", "numba", L0, np.full(T, L0)),
+        "numba step() sinusoid": ("step", "numba", L0,
+                                  single_protocols(T)["sinusoid 2 nm 5 Hz"][2]),
+        "numba step() release": ("step", "numba", L_RELEASE,
+                                 single_protocols(T)["fast release (slack)"][2]),
+        "numba run() isometric": ("run", "numba", L0, np.full(4 * T, L0)),
+        "numba run() release": ("run", "numba", L_RELEASE,
+                                single_protocols(4 * T)["fast release (slack)"][2]),
+        "numpy step() sinusoid": ("step", "numpy", L0,
+                                  L0 + 2.0 * np.sin(2.0 * np.pi * 5.0 * DT * k[:40])),
+        "numpy step() release": ("step", "numpy", L_RELEASE,
+                                 single_protocols(40)["fast release (slack)"][2]),
+    }
+    models = {}
+    for tag, mod in (("against", other), ("this", this)):
+        for name, (kind, be, L_set, cmd) in cases.items():
+            hs = mod.HalfSarcomere(backend=be)
+            st = settled(hs, L_set, 300)
+            hs.step(DT, 1.0, L_set)  # the first step with a dt builds its constants
+            models[tag, name] = (kind, hs, st, [float(c) for c in cmd], cmd)
+    times = {key: [] for key in models}
+    for _ in range(rounds):
+        for key, (kind, hs, st, cmd_l, cmd) in models.items():
+            hs.set_state(st)
+            t = time.process_time()
+            if kind == "run":
+                hs.run(DT, np.ones(cmd.size), cmd)
+            else:
+                step = hs.step
+                for c in cmd_l:
+                    step(DT, 1.0, c)
+            times[key].append((time.process_time() - t) / len(cmd_l) * 1e6)
+    print(f"\n## This tree against another: CPU us per step (median of {rounds} interleaved "
+          f"rounds, load average {os.getloadavg()[0]:.2f})\n")
+    print("| case | other | this | this / other |\n|---|---|---|---|")
+    for name in cases:
+        a = statistics.median(times["against", name])
+        b = statistics.median(times["this", name])
+        print(f"| {name} | {fmt(a)} | {fmt(b)} | {b / a:.3f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
     ap.add_argument("--backend", choices=("both", "numpy", "numba"), default="both")
+    ap.add_argument("--against", metavar="REV_OR_DIR",
+                    help="time this tree's core against another's, in one process")
     args = ap.parse_args()
+    if args.against:
+        bench_against(load_core_from(args.against), 12 if args.quick else 40)
+        return
     backends = ["numpy", "numba"] if args.backend == "both" else [args.backend]
     if "numba" in backends and not numba_available():
         print("numba is not installed: numpy backend only")
