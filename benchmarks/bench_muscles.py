@@ -34,23 +34,10 @@ import threading
 import time
 
 import rclpy
+from bench_node import cpu_seconds, pct  # the same measures as the one-muscle benchmark
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
-
-CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-def cpu_seconds(pid: int) -> float:
-    """utime + stime of a process (all threads), s."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
-
-
-def pct(data: list[float], q: float) -> float:
-    s = sorted(data)
-    return s[min(len(s) - 1, int(q * len(s)))] if s else float("nan")
 
 
 class Probe:
