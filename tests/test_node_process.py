@@ -97,25 +97,24 @@ def test_a_stuck_shutdown_dumps_the_stacks_and_exits_1(ros_domain, script) -> No
     assert took < 25
 
 
-def _sigint_handler_installed(pid: int) -> bool:
-    """True once the process catches SIGINT (Python installs its handler early in
-    interpreter start-up, before any project code runs)."""
+def _importing_rclpy(pid: int) -> bool:
+    """True once the process has started loading rclpy's C libraries (librcl is mapped):
+    the interpreter is up and the node's (slow, ~0.5 s) imports are under way."""
     try:
-        with open(f"/proc/{pid}/status") as f:
-            caught = next(int(ln.split()[1], 16) for ln in f if ln.startswith("SigCgt:"))
-    except (OSError, StopIteration):
+        with open(f"/proc/{pid}/maps") as f:
+            return any("librcl.so" in ln for ln in f)
+    except OSError:
         return False
-    return bool(caught & (1 << (signal.SIGINT - 1)))
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("exe,delay_s", [("muscle_node", 0.12), ("muscle_node", 0.3),
-                                         ("protocol_player", 0.12)])
+@pytest.mark.parametrize("exe,delay_s", [("muscle_node", 0.0), ("muscle_node", 0.1),
+                                         ("protocol_player", 0.0)])
 def test_sigint_while_starting_up_is_one_line_not_a_traceback(ros_domain, exe,
                                                               delay_s) -> None:
-    """SIGINT while the node module and rclpy are still being imported (the first ~0.5 s):
-    exit 0 with one line (before: a KeyboardInterrupt traceback, or an ImportError from
-    the interrupted rclpy C extension, exit 1)."""
+    """SIGINT while rclpy is still being imported (the first ~0.5 s): exit 0 with one line
+    (before: a KeyboardInterrupt traceback, or an ImportError from the interrupted rclpy C
+    extension, exit 1)."""
     import subprocess
 
     from conftest import installed_executable
@@ -124,10 +123,10 @@ def test_sigint_while_starting_up_is_one_line_not_a_traceback(ros_domain, exe,
         if exe == "protocol_player" else [installed_executable(exe)]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        end = time.monotonic() + 10
-        while not _sigint_handler_installed(p.pid):
+        end = time.monotonic() + 20
+        while not _importing_rclpy(p.pid):
             assert time.monotonic() < end and p.poll() is None
-            time.sleep(0.002)
+            time.sleep(0.001)
         time.sleep(delay_s)
         p.send_signal(signal.SIGINT)
         out, _ = p.communicate(timeout=30)
