@@ -11,6 +11,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
@@ -22,6 +24,8 @@
   <!-- keys defined in rosdep/xbridge_ros.yaml (pip packages without a rosdistro key) -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
+  <!-- the hopper body (body_node, xbridge experiment hopping) -->
+  <exec_depend>python3-mujoco-pip</exec_depend>
 
   <test_depend>builtin_interfaces</test_depend>
   <test_depend>python3-pytest</test_depend>

@@ -18,6 +18,8 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/protocols", glob("config/protocols/*.yaml")),
+        ("share/" + package_name + "/config/models",
+         glob("config/models/*.xml") + glob("config/models/*.yaml")),
         ("share/" + package_name + "/msg_defs/std_msgs/msg", glob("msg_defs/std_msgs/msg/*.msg")),
     ],
     # Plain dependencies only: a `pip install .` never pulls ROS wheels over a
@@ -41,7 +43,10 @@ setup(
             "ros-builtin-interfaces",
             "ros-rmw-fastrtps-cpp",
             "ros-ament-index-python",
+            "ros-sensor-msgs",
+            "ros-geometry-msgs",
         ],
+        "body": ["mujoco>=3.1"],
         "fast": ["numba>=0.59"],
         "test": [
             "pytest>=7",
@@ -61,6 +66,7 @@ setup(
             "muscle_node = xbridge_ros.muscle_node:main",
             "protocol_player = xbridge_ros.protocol_player:main",
             "xbridge = xbridge_ros.cli:main",
+            "body_node = xbridge_ros.ros.body_node:main",
         ],
     },
 )

@@ -19,7 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 EXECUTABLES = ("muscle_node", "protocol_player", "xbridge")
 #: rosdep keys known to rosdistro; every other key must be defined in rosdep/xbridge_ros.yaml
 ROSDISTRO_KEYS = {
-    "rclpy", "std_msgs", "std_srvs", "rosgraph_msgs", "ament_index_python",
+    "rclpy", "std_msgs", "std_srvs", "rosgraph_msgs", "ament_index_python", "sensor_msgs",
+    "geometry_msgs",
     "rcl_interfaces", "builtin_interfaces",
     "python3-numpy", "python3-scipy", "python3-yaml", "python3-matplotlib", "python3-numba",
     "python3-pytest", "python3-hypothesis",

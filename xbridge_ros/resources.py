@@ -1,4 +1,4 @@
-"""Where the package's installed files are: config, protocols and message definitions.
+"""Where the package's installed files are: config, protocols, body models, message defs.
 
 Looked up, in order, in the ament index (a colcon install or a sourced ROS
 workspace), in ``sys.prefix/share/xbridge_ros`` (a plain pip install), and in the
@@ -52,3 +52,8 @@ def protocols_dir() -> Path:
 def msg_defs_dir() -> Path:
     """The directory of the ros2msg schema texts (``msg_defs``)."""
     return _locate("msg_defs")
+
+
+def models_dir() -> Path:
+    """The directory of the shipped body models (``config/models``: MJCF, muscle files)."""
+    return _locate("config/models")

@@ -1,0 +1,213 @@
+"""The vertical hopper body: a MuJoCo model read from MJCF (ROS-free).
+
+The MJCF (shipped: ``config/models/hopper.xml``) must name, as that file documents:
+joint ``hop_z`` (vertical slide of the torso), joint ``leg`` (leg extension q, m),
+tendon ``mtu`` (a fixed tendon across the leg), actuator ``muscle`` (a motor on that
+tendon), geoms ``floor`` and ``foot``, and the custom numeric ``mtu_rest_length_m``.
+A missing one raises :class:`BodyModelError` naming it (one line).
+
+Units SI: m, m/s, N, s. The MTU length is ``mtu_rest_length_m + ten_length``; its
+velocity is ``ten_velocity`` (positive = lengthening). A muscle tension F (N, pulling)
+is applied as ``ctrl = -F`` on the motor (a positive motor force lengthens the tendon).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..core.params import ParameterError
+
+__all__ = ["BodyModelError", "BodyState", "Hopper", "default_model_path"]
+
+MODEL_FILE_NAME = "hopper.xml"
+REQUIRED = {"joint": ("hop_z", "leg"), "tendon": ("mtu",), "actuator": ("muscle",),
+            "geom": ("floor", "foot"), "numeric": ("mtu_rest_length_m",)}
+
+
+class BodyModelError(ParameterError):
+    """The body model (MJCF) is unusable; the message names what is wrong."""
+
+
+def default_model_path() -> Path:
+    """The installed ``config/models/hopper.xml``."""
+    from ..resources import models_dir
+
+    return models_dir() / MODEL_FILE_NAME
+
+
+@dataclass(frozen=True)
+class BodyState:
+    """The body after a physics step (SI units).
+
+    Attributes:
+        time_s: physics time, s.
+        height_m: torso height above the world origin, m.
+        velocity_m_per_s: torso vertical velocity, m/s (positive up).
+        leg_extension_m: leg joint q, m.
+        foot_clearance_m: lowest point of the foot above the floor, m (<= 0 in contact).
+        contact: the foot touches the floor.
+        ground_force_N: normal contact force of the floor on the foot, N.
+        ground_height_m: floor height, m.
+        mtu_length_m: MTU length, m.
+        mtu_velocity_m_per_s: MTU velocity, m/s (positive = lengthening).
+    """
+
+    time_s: float
+    height_m: float
+    velocity_m_per_s: float
+    leg_extension_m: float
+    foot_clearance_m: float
+    contact: bool
+    ground_force_N: float
+    ground_height_m: float
+    mtu_length_m: float
+    mtu_velocity_m_per_s: float
+
+
+class Hopper:
+    """A MuJoCo vertical hopper.
+
+    Args:
+        model_path: MJCF file (default: the shipped hopper.xml).
+        initial_height_m: torso height at the start, m (None: the MJCF's); the leg
+            starts at q = 0 (MTU at its rest length), at rest.
+
+    The physics step is MuJoCo's ``mj_step`` with the MJCF's timestep; the loop
+    (:mod:`xbridge_ros.body.loop`) runs ``physics_substeps`` of them per loop step.
+    """
+
+    def __init__(self, model_path: str | Path | None = None,
+                 initial_height_m: float | None = None) -> None:
+        import mujoco
+
+        self._mj = mujoco
+        path = Path(model_path) if model_path is not None else default_model_path()
+        if not path.is_file():
+            raise BodyModelError(f"body model {path} does not exist")
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(path))
+        except Exception as exc:  # mujoco raises ValueError with the parser's message
+            msg = " ".join(str(exc).split())
+            raise BodyModelError(f"body model {path} is not valid MJCF: {msg}") from None
+        self.path = path
+        m = self.model
+        kinds = {"joint": mujoco.mjtObj.mjOBJ_JOINT, "tendon": mujoco.mjtObj.mjOBJ_TENDON,
+                 "actuator": mujoco.mjtObj.mjOBJ_ACTUATOR, "geom": mujoco.mjtObj.mjOBJ_GEOM,
+                 "numeric": mujoco.mjtObj.mjOBJ_NUMERIC}
+        ids: dict[str, int] = {}
+        for kind, names in REQUIRED.items():
+            for name in names:
+                i = mujoco.mj_name2id(m, kinds[kind], name)
+                if i < 0:
+                    raise BodyModelError(f"body model {path} has no {kind} named {name!r} "
+                                         f"(needs joints hop_z, leg; tendon mtu; actuator "
+                                         f"muscle; geoms floor, foot; numeric "
+                                         f"mtu_rest_length_m)")
+                ids[name] = i
+        for j in ("hop_z", "leg"):
+            if m.jnt_type[ids[j]] != mujoco.mjtJoint.mjJNT_SLIDE:
+                raise BodyModelError(f"body model {path}: joint {j!r} must be a slide joint")
+        if m.actuator_trntype[ids["muscle"]] != mujoco.mjtTrn.mjTRN_TENDON \
+                or m.actuator_trnid[ids["muscle"], 0] != ids["mtu"]:
+            raise BodyModelError(f"body model {path}: actuator 'muscle' must act on tendon "
+                                 f"'mtu'")
+        self._ids = ids
+        self._qz = int(m.jnt_qposadr[ids["hop_z"]])
+        self._vz = int(m.jnt_dofadr[ids["hop_z"]])
+        self._ql = int(m.jnt_qposadr[ids["leg"]])
+        self._torso = int(m.jnt_bodyid[ids["hop_z"]])
+        self._foot_geom = ids["foot"]
+        self._floor_geom = ids["floor"]
+        self.mtu_rest_length_m = float(m.numeric_data[m.numeric_adr[ids["mtu_rest_length_m"]]])
+        if not (math.isfinite(self.mtu_rest_length_m) and self.mtu_rest_length_m > 0):
+            raise BodyModelError(f"body model {path}: mtu_rest_length_m="
+                                 f"{self.mtu_rest_length_m!r} must be > 0 m")
+        self._floor_z0 = float(m.geom_pos[self._floor_geom, 2])
+        self.data = mujoco.MjData(m)
+        self._initial_height_m = initial_height_m
+        self._force = np.zeros(6)
+        self.reset()
+
+    # ------------------------------------------------------------- accessors
+    @property
+    def timestep_s(self) -> float:
+        """MuJoCo's physics timestep, s."""
+        return float(self.model.opt.timestep)
+
+    @property
+    def time_s(self) -> float:
+        """Physics time, s."""
+        return float(self.data.time)
+
+    @property
+    def mtu_length_m(self) -> float:
+        """MTU length, m."""
+        return self.mtu_rest_length_m + float(self.data.ten_length[self._ids["mtu"]])
+
+    @property
+    def mtu_velocity_m_per_s(self) -> float:
+        """MTU velocity, m/s (positive = lengthening)."""
+        return float(self.data.ten_velocity[self._ids["mtu"]])
+
+    @property
+    def ground_height_m(self) -> float:
+        """Floor height, m."""
+        return float(self.model.geom_pos[self._floor_geom, 2])
+
+    @property
+    def total_mass_kg(self) -> float:
+        """Mass of all bodies, kg."""
+        return float(np.sum(self.model.body_mass))
+
+    def set_ground_height(self, height_m: float) -> None:
+        """Move the floor to ``height_m`` (m); takes effect at the next physics step."""
+        if not math.isfinite(height_m):
+            raise ParameterError(f"ground height {height_m!r} must be finite")
+        self.model.geom_pos[self._floor_geom, 2] = float(height_m)
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Back to the initial state: at rest, leg at q = 0, floor at its MJCF height."""
+        mj = self._mj
+        self.model.geom_pos[self._floor_geom, 2] = self._floor_z0
+        mj.mj_resetData(self.model, self.data)
+        if self._initial_height_m is not None:
+            z0 = float(self.model.body_pos[self._torso, 2])
+            self.data.qpos[self._qz] = float(self._initial_height_m) - z0
+        self.data.ctrl[:] = 0.0
+        mj.mj_forward(self.model, self.data)
+
+    def state(self) -> BodyState:
+        """The present body state (after the last step)."""
+        d, m = self.data, self.model
+        ground = self.ground_height_m
+        foot_z = float(d.geom_xpos[self._foot_geom, 2])
+        radius = float(m.geom_size[self._foot_geom, 0])
+        fn = 0.0
+        contact = False
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if {int(c.geom1), int(c.geom2)} == {self._foot_geom, self._floor_geom}:
+                self._mj.mj_contactForce(m, d, i, self._force)
+                fn += float(self._force[0])
+                contact = True
+        return BodyState(time_s=float(d.time), height_m=float(d.xpos[self._torso, 2]),
+                         velocity_m_per_s=float(d.qvel[self._vz]),
+                         leg_extension_m=float(d.qpos[self._ql]),
+                         foot_clearance_m=foot_z - radius - ground, contact=contact,
+                         ground_force_N=fn, ground_height_m=ground,
+                         mtu_length_m=self.mtu_length_m,
+                         mtu_velocity_m_per_s=self.mtu_velocity_m_per_s)
+
+    def step(self, muscle_force_N: float, n_substeps: int = 1) -> None:
+        """Apply the muscle tension (N) and advance ``n_substeps`` physics steps."""
+        F = float(muscle_force_N)
+        if not math.isfinite(F):
+            raise ParameterError(f"muscle force {muscle_force_N!r} N is not finite")
+        self.data.ctrl[self._ids["muscle"]] = -F
+        for _ in range(int(n_substeps)):
+            self._mj.mj_step(self.model, self.data)
