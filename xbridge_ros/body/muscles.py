@@ -41,7 +41,7 @@ from ..core.params import HalfSarcomereParams, ParameterError
 from ..core.spindle import Spindle
 
 __all__ = ["HillMTU", "HopperMuscle", "crossbridge_driver", "hill_mtu", "load_hopper_muscle",
-           "muscle_file", "muscle_node_parameters"]
+           "muscle_file", "muscle_node_parameters", "ros_args", "write_params_file"]
 
 MUSCLE_FILE_NAME = "hopper_muscle.yaml"
 
@@ -329,3 +329,17 @@ class HillMTU:
 def hill_mtu(muscle: HopperMuscle) -> HillMTU:
     """The Hill-type MTU matched to ``muscle`` (see :class:`HillMTU`)."""
     return HillMTU(muscle)
+
+
+def ros_args(parameters: dict[str, Any]) -> list[str]:
+    """``-p name:=value`` arguments for a node (floats with a decimal point, bools lower)."""
+    out: list[str] = []
+    for k, v in parameters.items():
+        if isinstance(v, bool):
+            s = "true" if v else "false"
+        elif isinstance(v, float):
+            s = repr(v)
+        else:
+            s = str(v)
+        out += ["-p", f"{k}:={s}"]
+    return out

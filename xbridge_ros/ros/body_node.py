@@ -1,0 +1,374 @@
+"""``body_node``: the MuJoCo hopper as a ROS 2 node, the clock of the closed loop.
+
+It runs :class:`xbridge_ros.body.loop.BodyLoop` (the same coupling rule as the offline
+loop) with the muscle in a ``muscle_node`` process (``mode:=mtu``,
+``tendon_model:=none``, ``spindle_enabled:=true``, ``use_sim_time:=true``,
+``publish_rate_hz = 1 / loop_dt_s``; see docs/hopping.md). Handshake of loop step k:
+
+1. publish ``activation`` (a_k) and ``mtu_length_cmd`` (L_k, m) (and ``mtu_velocity``,
+   m/s, for plotting), then wait until every reliable subscriber has acknowledged both
+   (``wait_for_all_acked``), so the muscle holds them before its tick;
+2. publish ``/clock`` = anchor + (k + 1) dt: the muscle ticks once and runs its model
+   steps of [t_k, t_{k+1}] with (a_k, L_k);
+3. wait for the (k + 1)-th message on each of ``force``, ``spindle/ia_rate``,
+   ``fiber_length`` and ``slack`` (the muscle publishes each once per tick, in order:
+   the message count is the step sequence). No answer within ``muscle_timeout_s`` ->
+   one clear error line, the recording is closed, exit 1 (never a deadlock). The fibre
+   length must equal L_k (rigid tendon) unless the fibre is slack: else the muscle ran
+   on a stale length -> error;
+4. apply F_k over the step (MuJoCo), publish the body state stamped t_{k+1}.
+
+A non-finite force or Ia -> error, exit 1. Topics (relative names; SI units):
+``body/joint_states`` (sensor_msgs/JointState: ``hop_z`` torso height m / velocity m/s /
+effort = ground force N; ``leg`` extension m / velocity m/s / effort = muscle force N),
+``body/ground_wrench`` (geometry_msgs/WrenchStamped, force.z = ground normal force N,
+> 0 in contact), ``body/contact`` (std_msgs/Bool), ``reflex/feed_forward``,
+``reflex/delayed_ia`` (std_msgs/Float64). ``record_path`` writes the whole run (body,
+muscle and reflex signals, one row per step) to one MCAP; :mod:`xbridge_ros.body.replay`
+re-runs it offline and checks it.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from typing import Any
+
+from ..body.loop import RECORD_FIELDS, BodyLoop, LoopConfig, LoopError, Perturbation
+from ..body.muscles import load_hopper_muscle
+from ..body.reflex import ReflexParams
+from ..core.params import ParameterError
+
+#: Parameters: name -> (default, description). Reflex and perturbation fields are added.
+PARAMS: dict[str, tuple[Any, str]] = {
+    "model_path": ("", "MJCF of the body ('' = the shipped config/models/hopper.xml)"),
+    "muscle_file": ("", "hopper muscle file ('' = the shipped hopper_muscle.yaml); its "
+                        "dt_s sets the muscle steps per loop step"),
+    "loop_dt_s": (0.001, "loop step, s (the muscle ticks once per step)"),
+    "duration_s": (2.0, "run length, s of simulated time; then the node exits 0"),
+    "initial_height_m": (0.30, "torso height at the start (a drop), m"),
+    "anchor_time_s": (1.0, "/clock value of the muscle's anchor tick (no step), s"),
+    "muscle_timeout_s": (5.0, "longest wait for the muscle's answer to one step, s"),
+    "startup_timeout_s": (60.0, "longest wait for the muscle to appear on the graph, s"),
+    "record_path": ("", "MCAP file (*.mcap) or rosbag2 directory of the whole run; '' = none"),
+    "perturbation_drop_m": (0.0, "floor step down, m (0 = none)"),
+    "perturbation_after_s": (0.0, "the floor drops at the first flight step after this, s"),
+}
+for _f, _v in ReflexParams().to_dict().items():
+    PARAMS[f"reflex_{_f}"] = (float(_v), f"reflex {_f} (xbridge_ros.body.reflex)")
+
+#: Row topic of a recording: all RECORD_FIELDS of a loop step as one Float64MultiArray.
+ROW_TOPIC = "/hopping/loop_row"
+#: Single-signal topics of a recording: name -> RECORD_FIELDS column.
+SIGNAL_TOPICS = {"/hopping/activation": "activation", "/hopping/mtu_length": "mtu_length_m",
+                 "/hopping/force": "force_N", "/hopping/ia_rate": "ia_rate_spikes_per_s",
+                 "/hopping/height": "height_m", "/hopping/contact": "contact"}
+
+
+class BodyStartupError(RuntimeError):
+    """Bad parameters or body model: one line, exit 2."""
+
+
+class _Stopped(Exception):
+    """A stop signal ended the loop early (not an error)."""
+
+
+def _make_node_class():
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Bool, Float64
+
+    class BodyNode(Node):
+        """The hopper node; the loop runs on a thread of its own (see the module doc)."""
+
+        def __init__(self, **kwargs: Any) -> None:
+            super().__init__("body_node", **kwargs)
+            for name, (default, desc) in PARAMS.items():
+                from rcl_interfaces.msg import ParameterDescriptor
+                self.declare_parameter(name, default, ParameterDescriptor(description=desc))
+            v = {n: self.get_parameter(n).value for n in PARAMS}
+            if self.get_parameter("use_sim_time").value:
+                raise BodyStartupError("body_node is the clock of the loop: run it without "
+                                       "use_sim_time")
+            try:
+                reflex = ReflexParams.from_dict(
+                    {f: v[f"reflex_{f}"] for f in ReflexParams().to_dict()})
+                self.config = LoopConfig(
+                    loop_dt_s=float(v["loop_dt_s"]), duration_s=float(v["duration_s"]),
+                    initial_height_m=float(v["initial_height_m"]), reflex=reflex,
+                    perturbation=Perturbation(float(v["perturbation_drop_m"]),
+                                              float(v["perturbation_after_s"])))
+                self.muscle = load_hopper_muscle(v["muscle_file"] or None)
+                self.loop = BodyLoop(self.config, self.muscle.dt_s, v["model_path"] or None)
+            except (ParameterError, ValueError) as exc:
+                raise BodyStartupError(str(exc)) from None
+            if abs(self.loop.hopper.mtu_rest_length_m - self.muscle.rest_mtu_length_m) \
+                    > 1e-9 * self.muscle.rest_mtu_length_m:
+                raise BodyStartupError(
+                    f"the body's mtu_rest_length_m={self.loop.hopper.mtu_rest_length_m!r} m "
+                    f"differs from the muscle's rest MTU length "
+                    f"{self.muscle.rest_mtu_length_m!r} m")
+            for n in ("muscle_timeout_s", "startup_timeout_s", "anchor_time_s"):
+                if not (math.isfinite(float(v[n])) and float(v[n]) > 0):
+                    raise BodyStartupError(f"{n}={v[n]!r} must be > 0 s")
+            self.muscle_timeout_s = float(v["muscle_timeout_s"])
+            self.startup_timeout_s = float(v["startup_timeout_s"])
+            self.dt_ns = int(round(self.config.loop_dt_s * 1e9))
+            self.anchor_ns = int(round(float(v["anchor_time_s"]) * 1e9 / self.dt_ns)) \
+                * self.dt_ns
+            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+            self._pub_act = self.create_publisher(Float64, "activation", qos)
+            self._pub_len = self.create_publisher(Float64, "mtu_length_cmd", qos)
+            self._pub_vel = self.create_publisher(Float64, "mtu_velocity", qos)
+            self._pub_clock = self.create_publisher(Clock, "/clock", 10)
+            self._pub_js = self.create_publisher(JointState, "body/joint_states", 10)
+            self._pub_w = self.create_publisher(WrenchStamped, "body/ground_wrench", 10)
+            self._pub_c = self.create_publisher(Bool, "body/contact", 10)
+            self._pub_ff = self.create_publisher(Float64, "reflex/feed_forward", 10)
+            self._pub_dia = self.create_publisher(Float64, "reflex/delayed_ia", 10)
+            self._cond = threading.Condition()
+            self._inputs: dict[str, list[Any]] = {k: [] for k in
+                                                  ("force", "spindle/ia_rate",
+                                                   "fiber_length", "slack")}
+            self._subs = [self.create_subscription(Bool if topic == "slack" else Float64,
+                                                   topic, self._on_input(topic), qos)
+                          for topic in self._inputs]
+            self._Clock, self._Float64, self._Bool = Clock, Float64, Bool
+            self._JointState, self._Wrench = JointState, WrenchStamped
+            self.writer = None
+            if v["record_path"]:
+                self.writer = self._open_recording(v["record_path"])
+            self.error: str | None = None
+            self.stopped_early = False
+            self.done = False
+            self.stopping = False
+            self.wall_s = 0.0
+            self.step_wait_s = 0.0
+            self.physics_s = 0.0
+            self._thread = threading.Thread(target=self._run, name="body_loop", daemon=True)
+            self._thread.start()
+
+        # ---------------------------------------------------------------- inputs
+        def _on_input(self, topic: str):
+            lst = self._inputs[topic]
+
+            def cb(msg) -> None:
+                with self._cond:
+                    lst.append(msg.data)
+                    self._cond.notify_all()
+            return cb
+
+        def _open_recording(self, path: str):
+            import json
+
+            from ..recording import RecordingWriter
+
+            topics = {ROW_TOPIC: "std_msgs/msg/Float64MultiArray"}
+            topics.update({t: ("std_msgs/msg/Bool" if c == "contact" else
+                               "std_msgs/msg/Float64") for t, c in SIGNAL_TOPICS.items()})
+            meta = {"hopping": {
+                "loop_config": json.dumps(self.config.to_dict()),
+                "muscle_file": self.muscle.source,
+                "muscle": json.dumps({"dt_s": self.muscle.dt_s,
+                                      "n_half_sarcomeres_in_series":
+                                          self.muscle.n_half_sarcomeres_in_series,
+                                      "cross_section_area_m2": self.muscle.cross_section_area_m2,
+                                      "spindle_settle_s": self.muscle.spindle_settle_s}),
+                "hs_params": self.muscle.hs_params.to_json(),
+                "model_path": str(self.loop.hopper.path),
+                "row_fields": ",".join(RECORD_FIELDS), "source": "body_node"}}
+            try:
+                return RecordingWriter(path, topics, metadata=meta)
+            except Exception as exc:
+                raise BodyStartupError(f"cannot open record_path {path!r}: {exc}") from None
+
+        def _wait_counts(self, n: int, timeout_s: float) -> bool:
+            end = time.monotonic() + timeout_s
+            with self._cond:
+                while any(len(v) < n for v in self._inputs.values()):
+                    left = end - time.monotonic()
+                    if left <= 0 or self.stopping:
+                        return False
+                    self._cond.wait(min(left, 0.5))
+            return True
+
+        def _publish_clock(self, t_ns: int) -> None:
+            from builtin_interfaces.msg import Time
+            self._pub_clock.publish(self._Clock(clock=Time(sec=t_ns // 10**9,
+                                                           nanosec=t_ns % 10**9)))
+
+        def _f64(self, pub, x: float) -> None:
+            m = self._Float64()
+            m.data = float(x)
+            pub.publish(m)
+
+        # ------------------------------------------------------------------ loop
+        def _run(self) -> None:
+            try:
+                self._loop()
+            except _Stopped:
+                self.stopped_early = True
+            except LoopError as exc:
+                self.error = str(exc)
+            except Exception as exc:  # a bug: report it, end the process
+                self.error = f"{type(exc).__name__}: {exc}"
+            finally:
+                if self.writer is not None:
+                    self.writer.close()
+                self.done = True
+
+        def _wait_graph(self) -> None:
+            end = time.monotonic() + self.startup_timeout_s
+            pubs = (self._pub_act, self._pub_len, self._pub_clock)
+            while True:
+                ok = all(p.get_subscription_count() > 0 for p in pubs) and all(
+                    s.get_publisher_count() > 0 for s in self._subs)
+                if ok:
+                    return
+                if self.stopping:
+                    raise _Stopped
+                if time.monotonic() > end:
+                    raise LoopError(
+                        f"no muscle_node on the graph after startup_timeout_s="
+                        f"{self.startup_timeout_s:g} s (needs subscribers of activation, "
+                        f"mtu_length_cmd and /clock, publishers of force, spindle/ia_rate, "
+                        f"fiber_length, slack in this namespace)")
+                time.sleep(0.02)
+
+        def _acked(self, *pubs) -> None:
+            from rclpy.duration import Duration
+            for p in pubs:
+                if not p.wait_for_all_acked(Duration(nanoseconds=int(self.muscle_timeout_s
+                                                                     * 1e9))):
+                    raise LoopError(f"the muscle did not acknowledge {p.topic_name} within "
+                                    f"muscle_timeout_s={self.muscle_timeout_s:g} s")
+
+        def _loop(self) -> None:
+            self._wait_graph()
+            for _ in range(3):  # the anchor tick (runs no model step)
+                self._publish_clock(self.anchor_ns)
+                self._acked(self._pub_clock)
+                time.sleep(0.05)
+            loop, n = self.loop, self.config.n_steps
+            rec = self.writer
+            wall0 = time.perf_counter()
+            for k in range(n):
+                if self.stopping:
+                    raise _Stopped
+                a, L, v = loop.commands()
+                self._f64(self._pub_act, a)
+                self._f64(self._pub_len, L)
+                self._f64(self._pub_vel, v)
+                t_ns = self.anchor_ns + (k + 1) * self.dt_ns
+                t_wait = time.perf_counter()
+                self._publish_clock(t_ns)
+                if not self._wait_counts(k + 1, self.muscle_timeout_s):
+                    if self.stopping:
+                        raise _Stopped
+                    got = {t: len(x) for t, x in self._inputs.items()}
+                    raise LoopError(
+                        f"the muscle did not answer step {k} (t = {loop.time_s:.6f} s) within "
+                        f"muscle_timeout_s={self.muscle_timeout_s:g} s (messages so far: "
+                        + ", ".join(f"{t} {c}" for t, c in got.items())
+                        + f"; expected {k + 1} each); is muscle_node running with "
+                        f"use_sim_time:=true, mode:=mtu, spindle_enabled:=true and "
+                        f"publish_rate_hz:={1.0 / self.config.loop_dt_s:g}?")
+                self.step_wait_s += time.perf_counter() - t_wait
+                with self._cond:
+                    F = self._inputs["force"][k]
+                    ia = self._inputs["spindle/ia_rate"][k]
+                    Lf = self._inputs["fiber_length"][k]
+                    slack = self._inputs["slack"][k]
+                if not slack and math.isfinite(Lf) and abs(Lf - L) > 1e-9 * L:
+                    raise LoopError(f"step {k}: the muscle's fibre length {Lf!r} m is not the "
+                                    f"commanded MTU length {L!r} m (a stale command: the "
+                                    f"muscle ticked before it held mtu_length_cmd)")
+                t_ph = time.perf_counter()
+                loop.advance(F, ia)
+                self.physics_s += time.perf_counter() - t_ph
+                self._publish_state(t_ns, loop.rows[-1])
+                if rec is not None:
+                    row = loop.rows[-1]
+                    items = {ROW_TOPIC: row}
+                    for topic, col in SIGNAL_TOPICS.items():
+                        x = row[RECORD_FIELDS.index(col)]
+                        items[topic] = bool(x) if col == "contact" else float(x)
+                    rec.write_many(t_ns, items)
+            self.wall_s = time.perf_counter() - wall0
+
+        def _publish_state(self, t_ns: int, row: tuple) -> None:
+            from builtin_interfaces.msg import Time
+            r = dict(zip(RECORD_FIELDS, row))
+            st = self.loop.hopper.state()  # the state at t_{k+1}
+            stamp = Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+            js = self._JointState()
+            js.header.stamp = stamp
+            js.header.frame_id = "world"
+            js.name = ["hop_z", "leg"]
+            js.position = [st.height_m, st.leg_extension_m]
+            js.velocity = [st.velocity_m_per_s,
+                           float(self.loop.hopper.data.qvel[1])]
+            js.effort = [st.ground_force_N, r["force_N"]]
+            self._pub_js.publish(js)
+            w = self._Wrench()
+            w.header.stamp = stamp
+            w.header.frame_id = "world"
+            w.wrench.force.z = st.ground_force_N
+            self._pub_w.publish(w)
+            b = self._Bool()
+            b.data = bool(st.contact)
+            self._pub_c.publish(b)
+            self._f64(self._pub_ff, r["feed_forward"])
+            self._f64(self._pub_dia, r["delayed_ia_spikes_per_s"])
+
+        def summary(self) -> str:
+            n = len(self.loop.rows)
+            sim = n * self.config.loop_dt_s
+            rtf = sim / self.wall_s if self.wall_s > 0 else float("nan")
+            return (f"steps={n} sim_s={sim:.3f} wall_s={self.wall_s:.3f} "
+                    f"real_time_factor={rtf:.3f} muscle_wait_s={self.step_wait_s:.3f} "
+                    f"physics_s={self.physics_s:.3f}")
+
+    return BodyNode
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``body_node``: run the loop for ``duration_s``; 0 when done, 1 on a loop
+    error (one line), 2 on bad parameters or body model (one line)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ..node_process import run_node
+
+    holder: list[Any] = []
+
+    def factory():
+        cls = _make_node_class()
+        node = cls()
+        holder.append(node)
+        return node
+
+    def on_exit(node) -> None:
+        node.stopping = True
+        node._thread.join(timeout=5.0)
+        if node.error is None and node.done and not node.stopped_early:
+            print(f"[body_node] done: {node.summary()}", file=sys.stderr, flush=True)
+        elif node.stopped_early:
+            print(f"[body_node] stopped: {node.summary()}", file=sys.stderr, flush=True)
+
+    code = run_node("body_node", factory, (BodyStartupError,), args=args,
+                    ros_node=lambda n: n, make_executor=lambda n: SingleThreadedExecutor(),
+                    destroy=lambda n: n.destroy_node(), poll_s=0.1,
+                    keep_spinning=lambda n: not n.done, on_exit=on_exit)
+    if holder and holder[0].error is not None:
+        print(f"[body_node] error: {holder[0].error}", file=sys.stderr, flush=True)
+        return 1
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
