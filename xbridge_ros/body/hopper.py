@@ -204,10 +204,16 @@ class Hopper:
                          mtu_velocity_m_per_s=self.mtu_velocity_m_per_s)
 
     def step(self, muscle_force_N: float, n_substeps: int = 1) -> None:
-        """Apply the muscle tension (N) and advance ``n_substeps`` physics steps."""
+        """Apply the muscle tension (N) and advance ``n_substeps`` physics steps.
+
+        Afterwards the derived quantities (positions of bodies, tendon length, contacts)
+        are recomputed for the new state (``mj_forward``): ``mj_step`` leaves those of the
+        state it started from.
+        """
         F = float(muscle_force_N)
         if not math.isfinite(F):
             raise ParameterError(f"muscle force {muscle_force_N!r} N is not finite")
         self.data.ctrl[self._ids["muscle"]] = -F
         for _ in range(int(n_substeps)):
             self._mj.mj_step(self.model, self.data)
+        self._mj.mj_forward(self.model, self.data)
