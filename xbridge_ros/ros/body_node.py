@@ -6,10 +6,14 @@ loop) with the muscle in a ``muscle_node`` process (``mode:=mtu``,
 ``publish_rate_hz = 1 / loop_dt_s``; see docs/hopping.md). Handshake of loop step k:
 
 1. publish ``activation`` (a_k) and ``mtu_length_cmd`` (L_k, m) (and ``mtu_velocity``,
-   m/s, for plotting), then wait until every reliable subscriber has acknowledged both
-   (``wait_for_all_acked``), so the muscle holds them before its tick;
+   m/s, for plotting; reliable QoS);
 2. publish ``/clock`` = anchor + (k + 1) dt: the muscle ticks once and runs its model
-   steps of [t_k, t_{k+1}] with (a_k, L_k);
+   steps of [t_k, t_{k+1}] with (a_k, L_k). The commands were written before the clock by
+   the same DDS participant, and arrive before it; the muscle's executor takes every
+   message that arrived in one wait before its tick timer, which becomes ready only after
+   the /clock callback (see docs/hopping.md for the argument and its limit). While
+   waiting, the same /clock is re-sent every RESEND_S (the muscle's /clock subscription is
+   best effort; the same time again runs no step);
 3. wait for the (k + 1)-th message on each of ``force``, ``spindle/ia_rate``,
    ``fiber_length`` and ``slack`` (the muscle publishes each once per tick, in order:
    the message count is the step sequence). No answer within ``muscle_timeout_s`` ->
@@ -59,6 +63,8 @@ PARAMS: dict[str, tuple[Any, str]] = {
 for _f, _v in ReflexParams().to_dict().items():
     PARAMS[f"reflex_{_f}"] = (float(_v), f"reflex {_f} (xbridge_ros.body.reflex)")
 
+#: While waiting for the muscle, /clock is published again every RESEND_S, s.
+RESEND_S = 0.2
 #: Row topic of a recording: all RECORD_FIELDS of a loop step as one Float64MultiArray.
 ROW_TOPIC = "/hopping/loop_row"
 #: Single-signal topics of a recording: name -> RECORD_FIELDS column.
@@ -187,14 +193,20 @@ def _make_node_class():
             except Exception as exc:
                 raise BodyStartupError(f"cannot open record_path {path!r}: {exc}") from None
 
-        def _wait_counts(self, n: int, timeout_s: float) -> bool:
+        def _wait_counts(self, n: int, timeout_s: float, t_ns: int) -> bool:
+            """Wait for n messages on every input; re-send /clock t_ns every RESEND_S (the
+            muscle's /clock subscription is best effort; the same time again runs no step)."""
             end = time.monotonic() + timeout_s
+            resend = time.monotonic() + RESEND_S
             with self._cond:
                 while any(len(v) < n for v in self._inputs.values()):
-                    left = end - time.monotonic()
-                    if left <= 0 or self.stopping:
+                    now = time.monotonic()
+                    if now >= end or self.stopping:
                         return False
-                    self._cond.wait(min(left, 0.5))
+                    if now >= resend:
+                        self._publish_clock(t_ns)
+                        resend = now + RESEND_S
+                    self._cond.wait(min(end, resend) - now)
             return True
 
         def _publish_clock(self, t_ns: int) -> None:
@@ -240,19 +252,10 @@ def _make_node_class():
                         f"fiber_length, slack in this namespace)")
                 time.sleep(0.02)
 
-        def _acked(self, *pubs) -> None:
-            from rclpy.duration import Duration
-            for p in pubs:
-                if not p.wait_for_all_acked(Duration(nanoseconds=int(self.muscle_timeout_s
-                                                                     * 1e9))):
-                    raise LoopError(f"the muscle did not acknowledge {p.topic_name} within "
-                                    f"muscle_timeout_s={self.muscle_timeout_s:g} s")
-
         def _loop(self) -> None:
             self._wait_graph()
-            for _ in range(3):  # the anchor tick (runs no model step)
+            for _ in range(3):  # the anchor tick (runs no model step; repeats are no-ops)
                 self._publish_clock(self.anchor_ns)
-                self._acked(self._pub_clock)
                 time.sleep(0.05)
             loop, n = self.loop, self.config.n_steps
             rec = self.writer
@@ -267,7 +270,7 @@ def _make_node_class():
                 t_ns = self.anchor_ns + (k + 1) * self.dt_ns
                 t_wait = time.perf_counter()
                 self._publish_clock(t_ns)
-                if not self._wait_counts(k + 1, self.muscle_timeout_s):
+                if not self._wait_counts(k + 1, self.muscle_timeout_s, t_ns):
                     if self.stopping:
                         raise _Stopped
                     got = {t: len(x) for t, x in self._inputs.items()}

@@ -1,0 +1,153 @@
+"""The hopper closed loop over ROS 2: body_node + muscle_node processes under /clock.
+
+The installed ``body_node`` (the clock) and ``muscle_node`` (mode mtu, rigid tendon,
+spindle, use_sim_time) run as two processes on the test's private DDS domain. The body's
+recording of the run must equal the offline loop bit for bit (lockstep). Bad input:
+an MJCF without the muscle actuator (exit 2, one line), a muscle that never answers (a
+clear timeout, exit 1, no deadlock), a NaN force (exit 1, one line).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import installed_executable
+
+pytest.importorskip("mujoco")
+
+from xbridge_ros.body.hopper import default_model_path  # noqa: E402
+from xbridge_ros.body.muscles import (  # noqa: E402
+    load_hopper_muscle,
+    muscle_file,
+    muscle_node_parameters,
+    ros_args,
+)
+from xbridge_ros.body.replay import replay_hopping  # noqa: E402
+
+MUSCLE = load_hopper_muscle()
+
+
+def start_muscle(ns: str) -> subprocess.Popen:
+    args = ros_args(muscle_node_parameters(MUSCLE, 1e-3, muscle_file()))
+    return subprocess.Popen([installed_executable("muscle_node"), "--ros-args",
+                             "-r", f"__ns:={ns}", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def run_body(ns: str, *params: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    cmd = [installed_executable("body_node"), "--ros-args", "-r", f"__ns:={ns}"]
+    for p in params:
+        cmd += ["-p", p]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+
+
+def stop(p: subprocess.Popen) -> str:
+    if p.poll() is None:
+        p.send_signal(2)
+        try:
+            _, err = p.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            _, err = p.communicate()
+        return err
+    return p.communicate()[1]
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_live_closed_loop_equals_offline_bit_for_bit(ros_domain, tmp_path: Path) -> None:
+    mcap = tmp_path / "hop.mcap"
+    muscle = start_muscle("/hop")
+    try:
+        # 0.4 s: the drop, the landing (contact, reflex, Ia feedback) and a push-off; a
+        # floor step down in the first flight
+        body = run_body("/hop", "duration_s:=0.4", f"record_path:={mcap}",
+                        "perturbation_drop_m:=0.005", "perturbation_after_s:=0.002")
+    finally:
+        err = stop(muscle)
+    assert body.returncode == 0, body.stderr + err
+    assert "[body_node] done: steps=400" in body.stderr
+    assert "skipped_steps=0" in err and "rejected_commands=0" in err and "steps=4000" in err
+    r = replay_hopping(mcap)
+    assert r["n_steps"] == 400
+    assert r["identical"], r["max_abs_diff"]
+    rec = r["recorded"]
+    assert rec["contact"].max() == 1.0 and rec["force_N"].max() > 100  # it landed, pushed
+    assert rec["ground_height_m"].min() == -0.005
+    assert np.diff(rec["time_s"]).min() > 0
+
+
+@pytest.mark.ros
+def test_bad_mjcf_exits_2_with_one_line(ros_domain, tmp_path: Path) -> None:
+    bad = tmp_path / "no_actuator.xml"
+    bad.write_text(default_model_path().read_text().replace(
+        '<motor name="muscle" tendon="mtu" gear="1" ctrllimited="false"/>', ""))
+    p = run_body("/hop_bad", f"model_path:={bad}", timeout=60)
+    assert p.returncode == 2, p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.startswith("[body_node]")]
+    assert len(lines) == 1 and "no actuator named 'muscle'" in lines[0], p.stderr
+
+
+class FakeMuscle:
+    """An in-test 'muscle' on the graph that answers each /clock with ``force`` (or never)."""
+
+    def __init__(self, context, ns: str, force: float | None) -> None:
+        from rclpy.node import Node
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import Bool, Float64
+
+        self.node = Node("fake_muscle", namespace=ns, context=context)
+        self.force = force
+        self.clocks = 0
+        self.lock = threading.Lock()
+        self.pubs = {t: self.node.create_publisher(Bool if t == "slack" else Float64, t, 10)
+                     for t in ("force", "spindle/ia_rate", "fiber_length", "slack")}
+        self.node.create_subscription(Float64, "activation", lambda m: None, 10)
+        self.node.create_subscription(Float64, "mtu_length_cmd", self._len, 10)
+        self.node.create_subscription(Clock, "/clock", self._clock, 10)
+        self.length = MUSCLE.rest_mtu_length_m
+        self._F64, self._Bool = Float64, Bool
+
+    def _len(self, m) -> None:
+        self.length = m.data
+
+    def _clock(self, m) -> None:
+        with self.lock:
+            self.clocks += 1
+            n = self.clocks
+        if self.force is None or n <= 3:  # silent, and no answer to the anchor ticks
+            return
+        for t, v in (("force", self.force), ("spindle/ia_rate", 0.0),
+                     ("fiber_length", self.length)):
+            msg = self._F64()
+            msg.data = float(v)
+            self.pubs[t].publish(msg)
+        self.pubs["slack"].publish(self._Bool(data=False))
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("force, message", [
+    (None, "the muscle did not answer step 0"),
+    (float("nan"), "non-finite force nan N at step 0"),
+])
+def test_silent_or_nan_muscle_is_a_clear_error(ros_context, spinner, force, message) -> None:
+    fake = FakeMuscle(ros_context, "/hop_fake", force)
+    spinner.add(fake.node)
+    t0 = time.monotonic()
+    p = run_body("/hop_fake", "muscle_timeout_s:=1.0", "duration_s:=0.1", timeout=60)
+    assert p.returncode == 1, p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.startswith("[body_node] error")]
+    assert len(lines) == 1 and message in lines[0], p.stderr
+    assert time.monotonic() - t0 < 30  # waited for the timeout, not forever
+
+
+@pytest.mark.ros
+def test_no_muscle_on_the_graph_times_out(ros_domain) -> None:
+    p = run_body("/hop_none", "startup_timeout_s:=1.0", timeout=60)
+    assert p.returncode == 1
+    assert "no muscle_node on the graph after startup_timeout_s=1 s" in p.stderr
