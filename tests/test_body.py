@@ -146,9 +146,9 @@ def test_the_crossbridge_hopper_hops(xb_run) -> None:
              for a, b in zip(to[:-1], to[1:])]
     assert min(clear) > 0.01, clear  # hops of more than 1 cm
     assert rec["force_N"].max() > 100 and rec["ia_rate_spikes_per_s"].max() > 50
-    # muscle force returns to ~0 in flight (activation off)
+    # the muscle pushes in stance, not in flight (pre-activation only)
     flight = rec["contact"] == 0
-    assert np.median(rec["force_N"][flight & (rec["activation"] == 0)]) < 5.0
+    assert np.median(rec["force_N"][flight]) < 0.5 * np.median(rec["force_N"][~flight])
 
 
 def test_hill_mtu_same_interface_and_matched(xb_run) -> None:

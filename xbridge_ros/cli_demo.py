@@ -42,6 +42,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="muscle_node tick rate, Hz (default 1000: one model step per tick)")
     p.add_argument("--rate-factor", type=float, default=1.0,
                    help="protocol_player speed factor (default 1: real time)")
+    p.add_argument("--scenario", choices=("muscle", "hopping"), default="muscle",
+                   help="muscle (default: the above) or hopping: the MuJoCo hopper "
+                        "(body_node) in closed loop with muscle_node, recorded, re-run "
+                        "offline and plotted (xbridge_ros.body.demo; default --out "
+                        "out/demo_hopping)")
+    p.add_argument("--duration-s", type=float, default=1.5,
+                   help="hopping: simulated seconds (default 1.5)")
     p.set_defaults(func=run)
 
 
@@ -128,6 +135,11 @@ def _protocol_duration_s(name: str) -> float:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo; returns 0 when the recording verified."""
+    if getattr(args, "scenario", "muscle") == "hopping":
+        from .body.demo import run_hopping_demo
+
+        out_dir = "out/demo_hopping" if args.out == "out/demo" else args.out
+        return run_hopping_demo(out_dir, args.duration_s)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rec_dir = out / "recording"

@@ -17,6 +17,10 @@ EXTENSION_EXPERIMENTS = {
     "spindle": "muscle spindle Ia/II responses: rest-history and stretch-velocity protocols "
                "(xbridge_ros.spindle_experiment.run_spindle_experiment; spindle_*.csv, "
                "spindle_summary.json, spindle.png)",
+    "hopping": "a MuJoCo hopper in closed loop with the cross-bridge and the Hill muscle: "
+               "hop height, frequency, peak force, net work per hop, a floor step down "
+               "(xbridge_ros.body.hopping_experiment; hopping_summary.json, hopping.png, "
+               "hopping_perturbation.png)",
 }
 
 
@@ -68,6 +72,12 @@ def _run_extension(args: argparse.Namespace) -> int:
         for ph, w, pw in zip(res["phases"], res["net_work_J"], res["mean_power_W"]):
             print(f"stim phase {ph:.3f}: net work {w * 1e6:+.3f} uJ/cycle, "
                   f"mean power {pw * 1e6:+.3f} uW")
+        files = res["files"]
+    elif args.name == "hopping":
+        from .body.hopping_experiment import print_summary, run_hopping_experiment
+
+        res = run_hopping_experiment(args.out, quick=args.quick)
+        print_summary(res)
         files = res["files"]
     else:
         from .spindle_experiment import run_spindle_experiment

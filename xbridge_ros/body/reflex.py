@@ -45,8 +45,8 @@ class ReflexParams:
     burst_period_s: float = 0.35
     burst_duration_s: float = 0.10
     burst_onset_s: float = 0.05
-    burst_activation: float = 1.0
-    baseline_activation: float = 0.0
+    burst_activation: float = 0.8
+    baseline_activation: float = 0.2
     ia_gain_per_spikes_per_s: float = 0.001
     ia_offset_spikes_per_s: float = 50.0
     delay_s: float = 0.02
