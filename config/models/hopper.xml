@@ -6,7 +6,7 @@
        tendon mtu     fixed tendon, length = -moment_arm * q (an extensor: extending the
                       leg shortens the MTU); MTU length = mtu_rest_length_m + tendon length
        actuator muscle  motor on the tendon; the muscle's tension F (N) is applied as ctrl = -F
-       geom   floor, foot   the ground contact pair
+       geom   floor, foot   the ground contact pair (floor on a mocap body: its height moves)
        numeric mtu_rest_length_m   MTU length at q = 0, m (must equal the muscle's rest length)
 -->
 <mujoco model="xbridge_hopper">
@@ -15,7 +15,10 @@
     <numeric name="mtu_rest_length_m" data="0.116"/>
   </custom>
   <worldbody>
-    <geom name="floor" type="plane" size="2 2 0.1" pos="0 0 0" rgba="0.8 0.8 0.8 1"/>
+    <!-- the floor sits on a mocap body so that its height can be stepped at run time -->
+    <body name="ground" mocap="true" pos="0 0 0">
+      <geom name="floor" type="plane" size="2 2 0.1" rgba="0.8 0.8 0.8 1"/>
+    </body>
     <body name="torso" pos="0 0 0.30">
       <joint name="hop_z" type="slide" axis="0 0 1"/>
       <geom name="torso" type="box" size="0.05 0.05 0.03" mass="1.0"

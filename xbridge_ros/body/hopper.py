@@ -3,7 +3,8 @@
 The MJCF (shipped: ``config/models/hopper.xml``) must name, as that file documents:
 joint ``hop_z`` (vertical slide of the torso), joint ``leg`` (leg extension q, m),
 tendon ``mtu`` (a fixed tendon across the leg), actuator ``muscle`` (a motor on that
-tendon), geoms ``floor`` and ``foot``, and the custom numeric ``mtu_rest_length_m``.
+tendon), geoms ``floor`` (on a mocap body, so its height can be stepped) and ``foot``,
+and the custom numeric ``mtu_rest_length_m``.
 A missing one raises :class:`BodyModelError` naming it (one line).
 
 Units SI: m, m/s, N, s. The MTU length is ``mtu_rest_length_m + ten_length``; its
@@ -126,7 +127,10 @@ class Hopper:
         if not (math.isfinite(self.mtu_rest_length_m) and self.mtu_rest_length_m > 0):
             raise BodyModelError(f"body model {path}: mtu_rest_length_m="
                                  f"{self.mtu_rest_length_m!r} must be > 0 m")
-        self._floor_z0 = float(m.geom_pos[self._floor_geom, 2])
+        self._mocap = int(m.body_mocapid[m.geom_bodyid[self._floor_geom]])
+        if self._mocap < 0:
+            raise BodyModelError(f"body model {path}: geom 'floor' must sit on a mocap body "
+                                 f"(<body mocap=\"true\">) so that its height can move")
         self.data = mujoco.MjData(m)
         self._initial_height_m = initial_height_m
         self._force = np.zeros(6)
@@ -155,8 +159,8 @@ class Hopper:
 
     @property
     def ground_height_m(self) -> float:
-        """Floor height, m."""
-        return float(self.model.geom_pos[self._floor_geom, 2])
+        """Floor height, m (the height of its mocap body)."""
+        return float(self.data.mocap_pos[self._mocap, 2])
 
     @property
     def total_mass_kg(self) -> float:
@@ -164,16 +168,16 @@ class Hopper:
         return float(np.sum(self.model.body_mass))
 
     def set_ground_height(self, height_m: float) -> None:
-        """Move the floor to ``height_m`` (m); takes effect at the next physics step."""
+        """Move the floor (its mocap body) to ``height_m`` (m), and update the contacts."""
         if not math.isfinite(height_m):
             raise ParameterError(f"ground height {height_m!r} must be finite")
-        self.model.geom_pos[self._floor_geom, 2] = float(height_m)
+        self.data.mocap_pos[self._mocap, 2] = float(height_m)
+        self._mj.mj_forward(self.model, self.data)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
         """Back to the initial state: at rest, leg at q = 0, floor at its MJCF height."""
         mj = self._mj
-        self.model.geom_pos[self._floor_geom, 2] = self._floor_z0
         mj.mj_resetData(self.model, self.data)
         if self._initial_height_m is not None:
             z0 = float(self.model.body_pos[self._torso, 2])
