@@ -30,7 +30,8 @@ import numpy as np
 from .loop import LoopConfig, Perturbation, run_offline
 from .muscles import load_hopper_muscle
 
-__all__ = ["hop_metrics", "landing_response", "print_summary", "run_hopping_experiment"]
+__all__ = ["hop_metrics", "landing_response", "landing_trials", "print_summary",
+           "run_hopping_experiment"]
 
 MUSCLES = ("crossbridge", "hill")
 LABELS = {"crossbridge": "cross-bridge (MuscleDriver mtu + spindle)",
@@ -90,6 +91,37 @@ def landing_response(rec: dict[str, np.ndarray], k_td: int) -> dict[str, float]:
             "activation_at_touchdown": float(rec["activation"][k_td])}
 
 
+def landing_trials(hm, muscle: str) -> dict[str, Any]:
+    """Single landings at a constant pre-activation of 0.2 (no feedback), for the muscle:
+    ``drop`` (from a torso height of 0.32 m) and ``drop_2cm_higher`` (0.34 m: the 2 cm
+    step down), and ``drop_2cm_higher_after_burst``: the same drop with a 30 ms burst
+    (activation 0.8) ending 30 ms before touchdown, so
+    the activation at touchdown is the same but the muscle's history is not. Each trial
+    runs to 60 ms after touchdown; returns the records and :func:`landing_response`."""
+    from .reflex import ReflexParams
+
+    quiet = ReflexParams(burst_period_s=10.0, burst_duration_s=0.0, burst_onset_s=0.0,
+                         burst_activation=0.2, baseline_activation=0.2,
+                         ia_gain_per_spikes_per_s=0.0, delay_s=0.0)
+    out: dict[str, Any] = {}
+    td_s: dict[float, float] = {}
+    for name, h0, burst in (("drop", 0.32, False), ("drop_2cm_higher", 0.34, False),
+                            ("drop_2cm_higher_after_burst", 0.34, True)):
+        rp = quiet
+        if burst:
+            rp = quiet.replace(burst_activation=0.8, burst_duration_s=0.03,
+                               burst_onset_s=round(td_s[h0] - 0.06, 3))
+        cfg = LoopConfig(duration_s=0.2, initial_height_m=h0, reflex=rp)
+        rec = run_offline(cfg, muscle, hm)["record"]
+        _, td = _events(rec)
+        k = int(td[0])
+        td_s.setdefault(h0, float(rec["time_s"][k]))
+        end = k + int(round(0.06 / cfg.loop_dt_s))
+        out[name] = {"record": {key: v[:end] for key, v in rec.items()}, "touchdown": k,
+                     "response": landing_response(rec, k)}
+    return out
+
+
 def _plt():
     import matplotlib
 
@@ -130,9 +162,31 @@ def _plot_steady(runs: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def _plot_perturbation(pert: dict[str, Any], path: Path) -> None:
+def _plot_perturbation(pert: dict[str, Any], trials: dict[str, Any], path: Path) -> None:
     plt = _plt()
-    fig, ax = plt.subplots(1, 3, figsize=(13, 4.2))
+    fig, axs = plt.subplots(2, 3, figsize=(13, 8.4))
+    styles = {"drop": ":", "drop_2cm_higher": "-", "drop_2cm_higher_after_burst": "--"}
+    for m in MUSCLES:
+        for name, tr in trials[m].items():
+            rec, k = tr["record"], tr["touchdown"]
+            sl = slice(k - 3, None)
+            tt = (rec["time_s"][sl] - rec["time_s"][k]) * 1e3
+            axs[0, 0].plot(tt, rec["force_N"][sl], color=COLORS[m], ls=styles[name],
+                           label=f"{m}, {name.replace('_', ' ')}")
+            axs[0, 1].plot((rec["mtu_length_m"][sl] - rec["mtu_length_m"][k]) * 1e3,
+                           rec["force_N"][sl], color=COLORS[m], ls=styles[name])
+            axs[0, 2].plot(tt, rec["mtu_velocity_m_per_s"][sl], color=COLORS[m],
+                           ls=styles[name])
+    axs[0, 0].set_xlabel("time from touchdown (ms)")
+    axs[0, 0].set_ylabel("muscle force (N)")
+    axs[0, 0].legend(fontsize=7)
+    axs[0, 0].set_title("single landings, activation 0.2 at touchdown", fontsize=9)
+    axs[0, 1].set_xlabel("MTU stretch from touchdown (mm)")
+    axs[0, 1].set_ylabel("muscle force (N)")
+    axs[0, 1].set_title("force vs stretch: initial slope = stiffness", fontsize=9)
+    axs[0, 2].set_xlabel("time from touchdown (ms)")
+    axs[0, 2].set_ylabel("MTU velocity (m/s, + lengthening)")
+    ax = axs[1]
     for m in MUSCLES:
         p = pert[m]
         rec = p["record"]
@@ -159,20 +213,26 @@ def _plot_perturbation(pert: dict[str, Any], path: Path) -> None:
     ax[2].set_xlabel("time (s)")
     ax[2].set_ylabel("foot height (m); dashed: floor")
     ax[2].legend(fontsize=8)
-    fig.suptitle("Perturbation: the floor steps down during a flight", fontsize=10)
+    ax[0].set_title("hopping: the landing before / after the floor steps down", fontsize=9)
+    fig.suptitle("Landings and a floor step down: cross-bridge vs Hill-type muscle, same "
+                 "body", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
 def run_hopping_experiment(out_dir: str | Path, quick: bool = False,
-                           drop_m: float = 0.02) -> dict[str, Any]:
-    """Run the four offline runs, write the figures and ``hopping_summary.json``."""
+                           drop_m: float = 0.02, duration_s: float | None = None,
+                           drop_after_s: float | None = None) -> dict[str, Any]:
+    """Run the four offline runs, write the figures and ``hopping_summary.json``.
+
+    ``duration_s`` (default 3 s, quick 1.2 s) and ``drop_after_s`` (default 1.8 s, quick
+    0.72 s) override the run length and the earliest time of the floor step."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     hm = load_hopper_muscle()
-    duration = 1.2 if quick else 3.0
-    after = 0.72 if quick else 1.8
+    duration = duration_s if duration_s is not None else (1.2 if quick else 3.0)
+    after = drop_after_s if drop_after_s is not None else (0.72 if quick else 1.8)
     base = LoopConfig(duration_s=duration)
     t0 = time.perf_counter()
     steady, pert, summary_m = {}, {}, {}
@@ -204,7 +264,10 @@ def run_hopping_experiment(out_dir: str | Path, quick: bool = False,
                                         if k_drop is not None
                                         and h["takeoff_s"] > rp["time_s"][k_drop]]}}
     _plot_steady(steady, out / "hopping.png")
-    _plot_perturbation(pert, out / "hopping_perturbation.png")
+    trials = {m: landing_trials(hm, m) for m in MUSCLES}
+    for m in MUSCLES:
+        summary_m[m]["landings"] = {n: t["response"] for n, t in trials[m].items()}
+    _plot_perturbation(pert, trials, out / "hopping_perturbation.png")
     summary = {"muscles": summary_m, "loop": base.to_dict(), "drop_m": drop_m,
                "perturbation_after_s": after, "quick": quick,
                "hopper_muscle": {"source": hm.source,
@@ -230,8 +293,7 @@ def print_summary(summary: dict[str, Any]) -> None:
               f"{s['frequency_hz']:.2f} Hz, peak force {s['mean_peak_force_N']:.0f} N, "
               f"net work {s['mean_net_work_J']:+.3f} J/hop, contact "
               f"{s['mean_contact_time_s']:.3f} s (offline {v['real_time_factor']:.2f}x real time)")
-        la = v["perturbation"]["landing_after"]
-        if la is not None:
-            print(f"  landing after the {summary['drop_m'] * 100:.0f} cm drop: stiffness over "
-                  f"the first 5 ms {la['stiffness_5ms_N_per_m']:.3g} N/m, peak force "
-                  f"{la['peak_force_N']:.0f} N")
+        for n, la in v["landings"].items():
+            print(f"  landing {n}: force rise {la['force_rise_5ms_N']:.1f} N in 5 ms over "
+                  f"{la['stretch_5ms_m'] * 1e3:.2f} mm ({la['stiffness_5ms_N_per_m']:.3g} N/m), "
+                  f"{la['force_rise_20ms_N']:.1f} N in 20 ms")

@@ -1,0 +1,81 @@
+"""``xbridge experiment hopping``: per-hop metrics and the experiment's files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from xbridge_ros.body.hopping_experiment import (  # noqa: E402
+    hop_metrics,
+    landing_response,
+    run_hopping_experiment,
+)
+from xbridge_ros.body.loop import RECORD_FIELDS  # noqa: E402
+from xbridge_ros.cli import build_parser  # noqa: E402
+from xbridge_ros.cli_experiment import EXTENSION_EXPERIMENTS  # noqa: E402
+
+
+def synthetic(n_hops: int = 3, period_n: int = 100, dt: float = 1e-3) -> dict:
+    """Hops of period_n steps: 40 steps of contact, then flight; MTU stretched 1 mm then
+    shortened 2 mm in contact at 100 N: net work per hop = 100 N * (2 - 1) mm = 0.1 J."""
+    n = n_hops * period_n + 1
+    rec = {k: np.zeros(n) for k in RECORD_FIELDS}
+    rec["time_s"] = np.arange(n) * dt
+    L = 0.1
+    for k in range(n):
+        ph = k % period_n
+        rec["contact"][k] = 1.0 if ph < 40 else 0.0
+        rec["force_N"][k] = 100.0 if ph < 40 else 0.0
+        rec["foot_clearance_m"][k] = 0.0 if ph < 40 else 0.01 * (1 + k // period_n)
+        rec["mtu_length_m"][k] = L
+        if ph < 10:
+            L += 1e-4  # stretch 1 mm over 10 steps under 100 N
+        elif ph < 30:
+            L -= 1e-4  # shorten 2 mm under 100 N
+        elif ph < 40:
+            L += 0.0
+        elif ph < 50:
+            L += 1e-4  # back to the start in flight (no force)
+    rec["ground_height_m"][:] = 0.0
+    return rec
+
+
+def test_hop_metrics_on_a_known_record() -> None:
+    rec = synthetic()
+    m = hop_metrics(rec, skip=0)
+    # takeoffs at k = 40, 140, 240: two hops of 0.1 s
+    assert m["n_hops"] == 2
+    assert m["mean_period_s"] == pytest.approx(0.1) and m["frequency_hz"] == pytest.approx(10)
+    assert [h["height_m"] for h in m["hops"]] == pytest.approx([0.01, 0.02])
+    assert m["mean_net_work_J"] == pytest.approx(0.1, rel=1e-9)
+    assert m["mean_peak_force_N"] == 100.0 and m["mean_contact_time_s"] == pytest.approx(0.04)
+    lr = landing_response(rec, 100)  # touchdown at k = 100: stretch 0.5 mm in 5 ms at 100 N
+    assert lr["stretch_5ms_m"] == pytest.approx(5e-4) and lr["force_rise_5ms_N"] == 100.0
+
+
+def test_experiment_is_registered_and_writes_its_files(tmp_path: Path) -> None:
+    assert "hopping" in EXTENSION_EXPERIMENTS
+    args = build_parser().parse_args(["experiment", "hopping", "--out", str(tmp_path),
+                                      "--quick"])
+    assert args.name == "hopping" and args.quick
+    s = run_hopping_experiment(tmp_path, duration_s=0.9, drop_after_s=0.3)
+    for f in s["files"]:
+        assert Path(f).is_file() and Path(f).stat().st_size > 0
+    data = json.loads((tmp_path / "hopping_summary.json").read_text())
+    assert set(data["muscles"]) == {"crossbridge", "hill"}
+    for m in ("crossbridge", "hill"):
+        st = data["muscles"][m]["steady"]
+        assert st["n_hops"] >= 1 and data["muscles"][m]["real_time_factor"] > 0
+        assert data["muscles"][m]["perturbation"]["drop_time_s"] >= 0.3
+    assert "PROVISIONAL" in data["hopper_muscle"]["description"]
+    # single landings at the same activation: the cross-bridge muscle's short-range
+    # stiffness makes its force rise faster over the first 5 ms than the Hill muscle's
+    xb, hill = (data["muscles"][m]["landings"]["drop_2cm_higher"] for m in ("crossbridge",
+                                                                           "hill"))
+    assert xb["activation_at_touchdown"] == hill["activation_at_touchdown"] == 0.2
+    assert xb["stiffness_5ms_N_per_m"] > 2 * hill["stiffness_5ms_N_per_m"] > 0
