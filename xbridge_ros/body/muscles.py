@@ -181,25 +181,29 @@ def isometric_stress_N_per_m2(params: HalfSarcomereParams, dt_s: float,
 
 
 def max_shortening_velocity_L0_per_s(params: HalfSarcomereParams, dt_s: float) -> float:
-    """Velocity of constant shortening (L0/s) at which the force after 20 ms is zero
-    (activation 1 from an isometric start at L0; bisection on ramps)."""
+    """Velocity of constant shortening (L0/s) above which the fibre cannot keep 1 % of its
+    isometric force after 20 ms (activation 1, from an isometric start at L0; above it
+    the half-sarcomere goes slack). Bisection on ramps."""
     L0 = params.optimal_length_nm
+    hs0 = HalfSarcomere(params, L0, backend="auto")
+    for _ in range(int(round(0.1 / dt_s))):
+        r0 = hs0.step(dt_s, 1.0, L0)
+    state, F_iso = hs0.get_state(), float(r0.force_active)
 
-    def force_after(v: float) -> float:
+    def keeps_force(v: float) -> bool:
         hs = HalfSarcomere(params, L0, backend="auto")
-        for _ in range(int(round(0.1 / dt_s))):
-            hs.step(dt_s, 1.0, L0)
+        hs.set_state(state)
         L = L0
         r = None
         for _ in range(int(round(0.02 / dt_s))):
             L -= v * L0 * dt_s
             r = hs.step(dt_s, 1.0, L)
-        return float(r.force_active)
+        return bool(r.force_active > 0.01 * F_iso and not r.slack)
 
     lo, hi = 0.0, 20.0
-    for _ in range(18):
+    for _ in range(16):
         mid = 0.5 * (lo + hi)
-        if force_after(mid) > 0:
+        if keeps_force(mid):
             lo = mid
         else:
             hi = mid
