@@ -28,6 +28,7 @@ preset lands (see that file and docs/hopping.md).
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -169,6 +170,7 @@ def write_params_file(muscle: HopperMuscle, path: str | Path) -> Path:
     return path
 
 
+@functools.lru_cache(maxsize=16)
 def isometric_stress_N_per_m2(params: HalfSarcomereParams, dt_s: float,
                               hold_s: float = 0.2) -> float:
     """Steady isometric stress at L0 and activation 1, N m^-2 (a short simulation)."""
@@ -180,6 +182,7 @@ def isometric_stress_N_per_m2(params: HalfSarcomereParams, dt_s: float,
     return float(r.force)
 
 
+@functools.lru_cache(maxsize=16)
 def max_shortening_velocity_L0_per_s(params: HalfSarcomereParams, dt_s: float) -> float:
     """Velocity of constant shortening (L0/s) above which the fibre cannot keep 1 % of its
     isometric force after 20 ms (activation 1, from an isometric start at L0; above it
