@@ -343,7 +343,7 @@ def _make_node_class():
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``body_node``: run the loop for ``duration_s``; 0 when done, 1 on a loop
     error (one line), 2 on bad parameters or body model (one line)."""
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
 
     from ..node_process import run_node
 
@@ -364,7 +364,7 @@ def main(args: list[str] | None = None) -> int:
             print(f"[body_node] stopped: {node.summary()}", file=sys.stderr, flush=True)
 
     code = run_node("body_node", factory, (BodyStartupError,), args=args,
-                    ros_node=lambda n: n, make_executor=lambda n: SingleThreadedExecutor(),
+                    ros_node=lambda n: n, make_executor=lambda n: EventsExecutor(),
                     destroy=lambda n: n.destroy_node(), poll_s=0.1,
                     keep_spinning=lambda n: not n.done, on_exit=on_exit)
     if holder and holder[0].error is not None:
