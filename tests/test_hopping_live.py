@@ -64,20 +64,21 @@ def test_live_closed_loop_equals_offline_bit_for_bit(ros_domain, tmp_path: Path)
     mcap = tmp_path / "hop.mcap"
     muscle = start_muscle("/hop")
     try:
-        # 0.4 s: the drop, the landing (contact, reflex, Ia feedback) and a push-off; a
-        # floor step down in the first flight
-        body = run_body("/hop", "duration_s:=0.4", f"record_path:={mcap}",
+        # 0.35 s: the drop, a floor step down in that first flight, the landing (contact,
+        # Ia burst, delayed feedback) and the push of the feed-forward burst
+        body = run_body("/hop", "duration_s:=0.35", f"record_path:={mcap}",
                         "perturbation_drop_m:=0.005", "perturbation_after_s:=0.002")
     finally:
         err = stop(muscle)
     assert body.returncode == 0, body.stderr + err
-    assert "[body_node] done: steps=400" in body.stderr
-    assert "skipped_steps=0" in err and "rejected_commands=0" in err and "steps=4000" in err
+    assert "[body_node] done: steps=350" in body.stderr
+    assert "skipped_steps=0" in err and "rejected_commands=0" in err and "steps=3500" in err
     r = replay_hopping(mcap)
-    assert r["n_steps"] == 400
+    assert r["n_steps"] == 350
     assert r["identical"], r["max_abs_diff"]
     rec = r["recorded"]
     assert rec["contact"].max() == 1.0 and rec["force_N"].max() > 100  # it landed, pushed
+    assert rec["ia_rate_spikes_per_s"].max() > 50 and rec["delayed_ia_spikes_per_s"].max() > 50
     assert rec["ground_height_m"].min() == -0.005
     assert np.diff(rec["time_s"]).min() > 0
 
@@ -151,3 +152,14 @@ def test_no_muscle_on_the_graph_times_out(ros_domain) -> None:
     p = run_body("/hop_none", "startup_timeout_s:=1.0", timeout=60)
     assert p.returncode == 1
     assert "no muscle_node on the graph after startup_timeout_s=1 s" in p.stderr
+
+
+@pytest.mark.ros
+def test_hopping_demo_runs_records_and_verifies(ros_domain, tmp_path: Path) -> None:
+    exe = installed_executable("xbridge")
+    p = subprocess.run([exe, "demo", "--scenario", "hopping", "--duration-s", "0.15",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "re-ran 150 loop steps offline: bit-identical" in p.stdout
+    assert (tmp_path / "hopping.mcap").is_file()
+    assert (tmp_path / "hopping_demo.png").stat().st_size > 10000
