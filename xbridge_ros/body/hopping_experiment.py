@@ -111,9 +111,12 @@ def landing_trials(hm, muscle: str) -> dict[str, Any]:
         if burst:
             rp = quiet.replace(burst_activation=0.8, burst_duration_s=0.03,
                                burst_onset_s=round(td_s[h0] - 0.06, 3))
-        cfg = LoopConfig(duration_s=0.2, initial_height_m=h0, reflex=rp)
+        cfg = LoopConfig(duration_s=0.17, initial_height_m=h0, reflex=rp)  # touchdown < 0.11 s
         rec = run_offline(cfg, muscle, hm)["record"]
         _, td = _events(rec)
+        if len(td) == 0 or td[0] + int(round(0.06 / cfg.loop_dt_s)) > len(rec["time_s"]):
+            raise RuntimeError(f"landing trial {name}: no touchdown early enough in "
+                               f"{cfg.duration_s} s")
         k = int(td[0])
         td_s.setdefault(h0, float(rec["time_s"][k]))
         end = k + int(round(0.06 / cfg.loop_dt_s))
