@@ -4,7 +4,8 @@ The installed ``body_node`` (the clock) and ``muscle_node`` (mode mtu, rigid ten
 spindle, use_sim_time) run as two processes on the test's private DDS domain. The body's
 recording of the run must equal the offline loop bit for bit (lockstep). Bad input:
 an MJCF without the muscle actuator (exit 2, one line), a muscle that never answers (a
-clear timeout, exit 1, no deadlock), a NaN force (exit 1, one line).
+clear timeout, exit 1, no deadlock), a NaN force (exit 1, one line), a muscle that
+stepped on a stale length (exit 1, one line).
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ def test_bad_mjcf_exits_2_with_one_line(ros_domain, tmp_path: Path) -> None:
 class FakeMuscle:
     """An in-test 'muscle' on the graph that answers each /clock with ``force`` (or never)."""
 
-    def __init__(self, context, ns: str, force: float | None) -> None:
+    def __init__(self, context, ns: str, force: float | None, stale: bool = False) -> None:
         from rclpy.node import Node
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import Bool, Float64
@@ -111,11 +112,12 @@ class FakeMuscle:
         self.node.create_subscription(Float64, "activation", lambda m: None, 10)
         self.node.create_subscription(Float64, "mtu_length_cmd", self._len, 10)
         self.node.create_subscription(Clock, "/clock", self._clock, 10)
-        self.length = MUSCLE.rest_mtu_length_m
+        self.lengths = [MUSCLE.rest_mtu_length_m]
+        self.stale = stale
         self._F64, self._Bool = Float64, Bool
 
     def _len(self, m) -> None:
-        self.length = m.data
+        self.lengths.append(m.data)
 
     def _clock(self, m) -> None:
         with self.lock:
@@ -123,8 +125,10 @@ class FakeMuscle:
             n = self.clocks
         if self.force is None or n <= 3:  # silent, and no answer to the anchor ticks
             return
+        # the fibre length of the step: the length just received, or (stale) the one before
+        length = self.lengths[-2] if self.stale else self.lengths[-1]
         for t, v in (("force", self.force), ("spindle/ia_rate", 0.0),
-                     ("fiber_length", self.length)):
+                     ("fiber_length", length)):
             msg = self._F64()
             msg.data = float(v)
             self.pubs[t].publish(msg)
@@ -132,12 +136,14 @@ class FakeMuscle:
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("force, message", [
-    (None, "the muscle did not answer step 0"),
-    (float("nan"), "non-finite force nan N at step 0"),
+@pytest.mark.parametrize("force, stale, message", [
+    (None, False, "the muscle did not answer step 0"),
+    (float("nan"), False, "non-finite force nan N at step 0"),
+    (80.0, True, "is not the commanded MTU length"),
 ])
-def test_silent_or_nan_muscle_is_a_clear_error(ros_context, spinner, force, message) -> None:
-    fake = FakeMuscle(ros_context, "/hop_fake", force)
+def test_silent_nan_or_stale_muscle_is_a_clear_error(ros_context, spinner, force, stale,
+                                                     message) -> None:
+    fake = FakeMuscle(ros_context, "/hop_fake", force, stale)
     spinner.add(fake.node)
     t0 = time.monotonic()
     p = run_body("/hop_fake", "muscle_timeout_s:=1.0", "duration_s:=0.1", timeout=60)
