@@ -16,8 +16,8 @@ from xbridge_ros.body.hopping_experiment import (  # noqa: E402
     run_hopping_experiment,
 )
 from xbridge_ros.body.loop import RECORD_FIELDS  # noqa: E402
-from xbridge_ros.cli import build_parser  # noqa: E402
-from xbridge_ros.cli_experiment import EXTENSION_EXPERIMENTS  # noqa: E402
+from xbridge_ros.cli.experiment import EXTENSION_EXPERIMENTS  # noqa: E402
+from xbridge_ros.cli.main import build_parser  # noqa: E402
 
 
 def synthetic(n_hops: int = 3, period_n: int = 100, dt: float = 1e-3) -> dict:

@@ -146,7 +146,8 @@ def test_silent_nan_or_stale_muscle_is_a_clear_error(ros_context, spinner, force
     fake = FakeMuscle(ros_context, "/hop_fake", force, stale)
     spinner.add(fake.node)
     t0 = time.monotonic()
-    p = run_body("/hop_fake", "muscle_timeout_s:=1.0", "duration_s:=0.1", timeout=60)
+    p = run_body("/hop_fake", "muscle_timeout_s:=1.0", "first_step_timeout_s:=1.0",
+                 "duration_s:=0.1", timeout=60)
     assert p.returncode == 1, p.stderr
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("[body_node] error")]
     assert len(lines) == 1 and message in lines[0], p.stderr

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from conftest import SimTimeProbe
 
-from xbridge_ros.cli import main as xbridge
+from xbridge_ros.cli.main import main as xbridge
 from xbridge_ros.core.driver import DriverConfig, MuscleDriver
 from xbridge_ros.core.mtu import TendonParams
 from xbridge_ros.core.params import preset
@@ -39,7 +39,7 @@ def start(context, spinner, ns: str, commands, outputs, **params):
     """An in-process sim-time node with params, its probe, anchored; returns (node, probe, t)."""
     from rclpy.parameter import Parameter
 
-    from xbridge_ros.muscle_node import MuscleNode
+    from xbridge_ros.ros.muscle_node import MuscleNode
     overrides = [Parameter("use_sim_time", value=True), Parameter("dt_s", value=DT),
                  Parameter("publish_rate_hz", value=1000.0 / TICK_MS)]
     overrides += [Parameter(k, value=v) for k, v in params.items()]
@@ -163,9 +163,9 @@ def test_mtu_with_spindle_matches_the_driver_balances_forces_and_replays(
     ia = [g["spindle/ia_rate"] for g in got]
     assert max(ia[i_rest:i_stretch]) > 1.2 * ia[i_rest - 1]  # Ia rises during the stretch
     assert got[i_stretch - 1]["hs_length"] > got[i_rest - 1]["hs_length"] + 1.0
-    # only the mode's topics exist
+    # only the mode's topics exist (per-muscle commands, and their array forms)
     ns = "/mtu/"
-    assert subs == {ns + k for k in cmds_t}
+    assert subs == {ns + k for k in cmds_t} | {ns + "activations", ns + "mtu_length_cmds"}
     assert {ns + k for k in outs} <= pubs
     assert not pubs & {ns + k for k in ("length_cmd", "force_cmd", "calcium", "activation")}
     # record -> replay, bit-identical, every output including the spindle's
@@ -233,7 +233,7 @@ def test_force_mode_with_calcium_shortens_under_load_and_replays(
     v_load = (L[i_release - 1] - L[i_load]) / ((i_release - 1 - i_load) * TICK_MS * DT)
     v_free = (L[i_release + 1] - L[i_release]) / (TICK_MS * DT)
     assert v_load < 0 and v_free < v_load  # faster shortening at zero load
-    assert subs == {"/iso/calcium", "/iso/force_cmd"}
+    assert subs == {"/iso/calcium", "/iso/force_cmd", "/iso/force_cmds"}
     assert not pubs & {"/iso/fiber_length", "/iso/spindle/ia_rate", "/iso/tendon_length"}
     replay_ok(run, capsys, len(outs))
 
@@ -293,7 +293,7 @@ def test_length_mode_calcium_and_spindle_matches_the_driver(ros_context, spinner
 def test_mode_parameters_are_checked_and_mapped(ros_context, tmp_path) -> None:
     from rclpy.parameter import Parameter
 
-    from xbridge_ros.muscle_node import MuscleNode, NodeStartupError
+    from xbridge_ros.ros.muscle_node import MuscleNode, NodeStartupError
 
     def make(**params):
         return MuscleNode(context=ros_context, parameter_overrides=[
@@ -343,11 +343,12 @@ def test_mode_parameters_are_checked_and_mapped(ros_context, tmp_path) -> None:
 def test_config_file_lists_every_parameter_with_its_default(ros_context) -> None:
     import yaml
 
-    from xbridge_ros.muscle_node import PARAMETERS, MuscleNode
+    from xbridge_ros.ros.muscle_node import PARAMETERS, MuscleNode
     path = Path(__file__).resolve().parents[1] / "config" / "muscle.yaml"
     values = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
     assert set(values) == set(PARAMETERS) | {"use_sim_time"}
-    for name, (default, *_rest) in PARAMETERS.items():
+    for name, spec in PARAMETERS.items():
+        default = spec.default
         assert values[name] == default and type(values[name]) is type(default), name
     node = MuscleNode(context=ros_context, cli_args=["--ros-args", "--params-file", str(path)])
     assert node.mode == ("length", "direct", False)

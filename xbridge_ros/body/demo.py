@@ -31,14 +31,14 @@ def _exe(name: str) -> str:
     found = shutil.which(name)
     if found:
         return found
-    from ..cli import UserError
+    from ..cli.errors import UserError
 
     raise UserError(f"cannot find the executable {name!r} (run scripts/setup.sh)")
 
 
 def run_hopping_demo(out_dir: str | Path, duration_s: float = 1.5) -> int:
     """Run the demo; 0 when the recording reproduces offline bit for bit."""
-    from ..cli import UserError
+    from ..cli.errors import UserError
     from .replay import replay_hopping
 
     if not (duration_s > 0):

@@ -56,6 +56,8 @@ PARAMS: dict[str, tuple[Any, str]] = {
     "anchor_time_s": (1.0, "/clock value of the muscle's anchor tick (no step), s"),
     "muscle_timeout_s": (5.0, "longest wait for the muscle's answer to one step, s"),
     "startup_timeout_s": (60.0, "longest wait for the muscle to appear on the graph, s"),
+    "first_step_timeout_s": (60.0, "longest wait for the muscle's answer to step 0 (may "
+                                   "include its lazy start-up work), s"),
     "record_path": ("", "MCAP file (*.mcap) or rosbag2 directory of the whole run; '' = none"),
     "perturbation_drop_m": (0.0, "floor step down, m (0 = none)"),
     "perturbation_after_s": (0.0, "the floor drops at the first flight step after this, s"),
@@ -119,11 +121,13 @@ def _make_node_class():
                     f"the body's mtu_rest_length_m={self.loop.hopper.mtu_rest_length_m!r} m "
                     f"differs from the muscle's rest MTU length "
                     f"{self.muscle.rest_mtu_length_m!r} m")
-            for n in ("muscle_timeout_s", "startup_timeout_s", "anchor_time_s"):
+            for n in ("muscle_timeout_s", "startup_timeout_s", "first_step_timeout_s",
+                      "anchor_time_s"):
                 if not (math.isfinite(float(v[n])) and float(v[n]) > 0):
                     raise BodyStartupError(f"{n}={v[n]!r} must be > 0 s")
             self.muscle_timeout_s = float(v["muscle_timeout_s"])
             self.startup_timeout_s = float(v["startup_timeout_s"])
+            self.first_step_timeout_s = float(v["first_step_timeout_s"])
             self.dt_ns = int(round(self.config.loop_dt_s * 1e9))
             self.anchor_ns = int(round(float(v["anchor_time_s"]) * 1e9 / self.dt_ns)) \
                 * self.dt_ns
@@ -270,13 +274,16 @@ def _make_node_class():
                 t_ns = self.anchor_ns + (k + 1) * self.dt_ns
                 t_wait = time.perf_counter()
                 self._publish_clock(t_ns)
-                if not self._wait_counts(k + 1, self.muscle_timeout_s, t_ns):
+                # the first answer may include the muscle's lazy start-up work (kernel
+                # loading): it gets the start-up timeout
+                timeout = self.muscle_timeout_s if k > 0 else self.first_step_timeout_s
+                if not self._wait_counts(k + 1, timeout, t_ns):
                     if self.stopping:
                         raise _Stopped
                     got = {t: len(x) for t, x in self._inputs.items()}
                     raise LoopError(
                         f"the muscle did not answer step {k} (t = {loop.time_s:.6f} s) within "
-                        f"muscle_timeout_s={self.muscle_timeout_s:g} s (messages so far: "
+                        f"{timeout:g} s (messages so far: "
                         + ", ".join(f"{t} {c}" for t, c in got.items())
                         + f"; expected {k + 1} each); is muscle_node running with "
                         f"use_sim_time:=true, mode:=mtu, spindle_enabled:=true and "
@@ -345,7 +352,7 @@ def main(args: list[str] | None = None) -> int:
     error (one line), 2 on bad parameters or body model (one line)."""
     from rclpy.experimental import EventsExecutor
 
-    from ..node_process import run_node
+    from .node_process import run_node
 
     holder: list[Any] = []
 

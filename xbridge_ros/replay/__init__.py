@@ -1,9 +1,9 @@
 """Offline re-simulation of a muscle_node recording, and verification against it (no ROS).
 
-:func:`load_run` reads a recording made by :mod:`xbridge_ros.node_recording` and checks it;
+:func:`load_run` reads a recording made by :mod:`xbridge_ros.recording.recorder` and checks it;
 :func:`resimulate` runs the model over its applied channel; :func:`verify` compares the
 re-simulated outputs with the recorded ones; :func:`write_csv` / :func:`write_mcap` save the
-result. ``xbridge replay`` (:mod:`xbridge_ros.cli_replay`) is the command-line front end.
+result. ``xbridge replay`` (:mod:`xbridge_ros.cli.replay`) is the command-line front end.
 
 Re-simulation: a :class:`~xbridge_ros.core.driver.MuscleDriver` built from the recorded
 driver configuration (metadata ``driver_config_json``: mode, activation path, tendon, spindle,
@@ -12,7 +12,7 @@ recorded parameter set) starts from the recorded start state (the rest state, or
 when ``~/record`` started mid-run). For every applied record (tick) the driver is reset if
 ``reset_flag`` is 1, then runs ``n_steps`` steps of ``dt_s`` with the record's commands (the
 applied fields of the mode's commands); the outputs of the tick's last step, as the node
-publishes them (:func:`~xbridge_ros.node_recording.published_outputs`), are the tick's
+publishes them (:func:`~xbridge_ros.recording.recorder.published_outputs`), are the tick's
 outputs. In length mode with direct activation and no spindle the driver is bit-identical
 to a bare :class:`~xbridge_ros.core.model.HalfSarcomere`, and the replay uses that instead
 (fast path, below): a model with the recorded parameter
@@ -40,22 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .core.driver import DriverConfig, MuscleDriver
-from .core.model import HalfSarcomere, ModelInputError
-from .core.params import HalfSarcomereParams, ParameterError
-from .node_recording import (
-    APPLIED_FIELDS,
-    BASE_OUTPUTS,
-    COMMAND_FIELDS,
-    FORMAT,
-    METADATA_NAME,
-    OUTPUT_TYPES,
-    is_plain_length_mode,
-    published_outputs,
-    state_from_json,
-)
-from .recording import (
+from .. import __version__
+from ..core.driver import DriverConfig, MuscleDriver
+from ..core.model import ModelInputError
+from ..core.params import HalfSarcomereParams, ParameterError
+from ..recording import (
     FLOAT64,
     FLOAT64_MULTI_ARRAY,
     Recording,
@@ -64,9 +53,17 @@ from .recording import (
     read_recording,
     require_channels,
 )
+from ..recording.recorder import (
+    APPLIED_FIELDS,
+    COMMAND_FIELDS,
+    FORMAT,
+    METADATA_NAME,
+    OUTPUT_TYPES,
+    state_from_json,
+)
+from ..runtime.loop import Muscle, MuscleLoop
+from ..runtime.modes import BASE_OUTPUTS, is_plain_length_mode
 
-#: Most model steps expanded into arrays at once (bounds memory for long recordings).
-BLOCK_STEPS = 1_000_000
 #: Outputs compared by :func:`verify` in every mode (plus the mode's others in the recording).
 VERIFIED_OUTPUTS = BASE_OUTPUTS
 _REQUIRED_FIELDS = ("first_step", "n_steps", "reset_flag")
@@ -104,7 +101,11 @@ class RunInfo:
     driver_config: DriverConfig
     """The driver configuration (for first-version recordings: length mode, direct)."""
     start_state_kind: str
-    """``driver`` (a MuscleDriver state) or ``half_sarcomere`` (first version)."""
+    """``driver`` (a MuscleDriver state), ``half_sarcomere`` or ``muscle_set``."""
+    muscles: tuple = ()
+    """For a recording of several muscles, its :class:`RecordedMuscle` s (loop order)."""
+    output_keys: tuple[str, ...] = ()
+    """The recorded output keys (channel keys of ``output_topics``), in a fixed order."""
 
 
 @dataclass
@@ -210,18 +211,23 @@ def run_info(rec: Recording) -> RunInfo:
     missing = [f for f in need if f not in fields]
     if missing:
         raise ReplayError(f"applied records lack field(s) {', '.join(missing)}")
-    unknown = [f for f in fields if f not in APPLIED_FIELDS]
+    muscles = _muscles(meta, fields) if "muscles_json" in meta else ()
+    allowed = set(APPLIED_FIELDS) | {f for m in muscles for f in m.fields.values()} \
+        | {f"{m.name}.{x}" for m in muscles for x in ("reset_flag", "cross_section_area_m2")}
+    unknown = [f for f in fields if f not in allowed]
     if unknown:
         raise ReplayError(f"applied field(s) {', '.join(unknown)} are not supported by this "
                           f"xbridge_ros {__version__} (recorded by "
                           f"{meta.get('package_version', '?')})")
     commands = _meta_json(meta, "command_topics")
     outputs = _meta_json(meta, "output_topics")
+    base = tuple(f"{m.name}/{k}" for m in muscles for k in BASE_OUTPUTS) if muscles \
+        else BASE_OUTPUTS
     for name, value, keys in (("command_topics", commands, ()),
-                              ("output_topics", outputs, BASE_OUTPUTS)):
+                              ("output_topics", outputs, base)):
         if not (isinstance(value, dict) and set(keys) <= set(value)):
             raise ReplayError(f"metadata {name} must name the topics {', '.join(keys)}")
-    bad = [k for k in outputs if k not in OUTPUT_TYPES]
+    bad = [k for k in outputs if _base_key(k, muscles) not in OUTPUT_TYPES]
     if bad:
         raise ReplayError(f"output topic(s) {', '.join(bad)} are not supported by this "
                           f"xbridge_ros {__version__}")
@@ -239,7 +245,57 @@ def run_info(rec: Recording) -> RunInfo:
         command_topics=dict(commands), output_topics=dict(outputs), start_state=state,
         start_steps_since_reset=int(meta.get("start_steps_since_reset", "0")),
         package_version=meta.get("package_version", ""), metadata=dict(meta),
-        driver_config=cfg, start_state_kind=kind)
+        driver_config=cfg, start_state_kind=kind, muscles=muscles,
+        output_keys=_output_keys(outputs, muscles))
+
+
+@dataclass(frozen=True)
+class RecordedMuscle:
+    """One muscle of a recording of several (metadata ``muscles_json``)."""
+
+    name: str
+    driver_config: DriverConfig
+    fields: dict[str, str]
+    """MuscleDriver command name -> its applied field (``<name>.<field>``)."""
+
+
+def _muscles(meta: dict[str, str], fields: list[str]) -> tuple[RecordedMuscle, ...]:
+    data = _meta_json(meta, "muscles_json")
+    if not (isinstance(data, list) and data):
+        raise ReplayError("metadata muscles_json must be a non-empty JSON list")
+    out = []
+    for m in data:
+        try:
+            name = str(m["name"])
+            cfg = DriverConfig.from_dict(m["driver_config"])
+            commands = [str(c) for c in m["commands"]]
+        except (KeyError, TypeError, ValueError, ParameterError) as exc:
+            raise ReplayError(f"metadata muscles_json: {exc!r}") from None
+        f = {c: f"{name}.{COMMAND_FIELDS[c]}" for c in commands if c in COMMAND_FIELDS}
+        need = [x for x in (*f.values(), f"{name}.reset_flag", f"{name}.cross_section_area_m2")
+                if x not in fields]
+        if need:
+            raise ReplayError(f"applied records lack field(s) {', '.join(need)}")
+        out.append(RecordedMuscle(name, cfg, f))
+    return tuple(out)
+
+
+def _base_key(key: str, muscles: Sequence[RecordedMuscle]) -> str:
+    """``force`` of the channel key ``force`` and, in a recording of several muscles, of
+    ``<muscle>/force``."""
+    if muscles and "/" in key and key.split("/", 1)[0] in {m.name for m in muscles}:
+        return key.split("/", 1)[1]
+    return key
+
+
+def _output_keys(outputs: dict[str, str], muscles: Sequence[RecordedMuscle]
+                 ) -> tuple[str, ...]:
+    """The recorded output keys in a fixed order: one muscle in :data:`OUTPUT_TYPES`
+    order; several muscle by muscle, each in that order."""
+    if not muscles:
+        return tuple(k for k in OUTPUT_TYPES if k in outputs)
+    return tuple(f"{m.name}/{k}" for m in muscles for k in OUTPUT_TYPES
+                 if f"{m.name}/{k}" in outputs)
 
 
 def load_run(path: str | os.PathLike[str], *, need_outputs: bool = False,
@@ -261,7 +317,8 @@ def load_run(path: str | os.PathLike[str], *, need_outputs: bool = False,
     rec = read_recording(path)
     info = run_info(rec)
     required = {info.applied_topic: FLOAT64_MULTI_ARRAY}
-    outputs = {name: OUTPUT_TYPES[k] for k, name in info.output_topics.items()}
+    outputs = {name: OUTPUT_TYPES[_base_key(k, info.muscles)]
+               for k, name in info.output_topics.items()}
     commands = {name: FLOAT64 for name in info.command_topics.values()}
     if need_outputs:
         required.update(outputs)
@@ -315,45 +372,29 @@ def applied_array(rec: Recording, info: RunInfo) -> tuple[np.ndarray, np.ndarray
     return t, a
 
 
-def make_model(info: RunInfo, backend: str | None = None) -> HalfSarcomere:
-    """A model in the recording's start state, on ``backend`` (default: the recorded one).
-
-    Only for length mode with direct activation and no spindle (the fast path).
-    """
+def make_loop(info: RunInfo, backend: str | None = None) -> MuscleLoop:
+    """The recorded muscle's :class:`MuscleLoop` in the recording's start state, on
+    ``backend`` (default: the recorded one)."""
     cfg = info.driver_config
-    hs = HalfSarcomere(cfg.params(), cfg.initial_hs_length_nm,
-                       backend=backend or info.backend)
-    if info.start_state is not None:
-        state = info.start_state
-        if info.start_state_kind == "driver":
-            state = state["mech"]
-        try:
-            hs.set_state(state)
-        except (KeyError, ModelInputError, ValueError, TypeError) as exc:
-            raise ReplayError(f"metadata start_state_json: {exc}") from None
-    return hs
-
-
-def make_driver(info: RunInfo, backend: str | None = None) -> MuscleDriver:
-    """A MuscleDriver of the recorded configuration in the recording's start state."""
-    cfg = info.driver_config
-    if backend is not None and backend != cfg.backend:
-        cfg = cfg.replace(backend=backend)
+    want = backend or (info.backend if is_plain_length_mode(cfg) else cfg.backend)
     try:
-        drv = MuscleDriver(cfg)
-    except (ParameterError, ModelInputError) as exc:
+        if info.muscles:
+            loop = MuscleLoop([Muscle(m.name, MuscleDriver(
+                m.driver_config.replace(backend=backend or m.driver_config.backend)))
+                for m in info.muscles], info.dt_s)
+        else:
+            if want != cfg.backend:
+                cfg = cfg.replace(backend=want)
+            loop = MuscleLoop.single(MuscleDriver(cfg), None, info.dt_s)
+    except (ParameterError, ModelInputError, ValueError) as exc:
         raise ReplayError(f"metadata driver_config_json: {exc}") from None
     if info.start_state is not None:
-        if info.start_state_kind != "driver":
-            raise ReplayError(f"metadata start_state_kind={info.start_state_kind!r} does "
-                              f"not fit mode {cfg.mode}")
-        state = dict(info.start_state)
-        state["config"] = cfg.to_dict()  # the same run, perhaps on another backend
         try:
-            drv.set_state(state)
+            loop.set_state(info.start_state, info.start_state_kind,
+                           info.start_steps_since_reset)
         except (KeyError, ModelInputError, ValueError, TypeError) as exc:
             raise ReplayError(f"metadata start_state_json: {exc}") from None
-    return drv
+    return loop
 
 
 def _areas(info: RunInfo, applied: np.ndarray, idx: dict[str, int]) -> np.ndarray:
@@ -364,7 +405,7 @@ def _areas(info: RunInfo, applied: np.ndarray, idx: dict[str, int]) -> np.ndarra
 
 def resimulate(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
                backend: str | None = None) -> ReplayResult:
-    """Run the model over the applied records (see the module docstring).
+    """Run the recorded muscle's loop over the applied records (see the module docstring).
 
     Args:
         info: from :func:`run_info`.
@@ -372,100 +413,38 @@ def resimulate(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
         applied: records from :func:`applied_array`, shape (n_ticks, n_fields).
         backend: ``numpy``/``numba``; default the recorded backend (bit-identical).
     """
-    if not is_plain_length_mode(info.driver_config):
-        return _resimulate_driver(info, t_ns, applied, backend)
-    hs = make_model(info, backend)
+    loop = make_loop(info, backend)
     idx = {f: i for i, f in enumerate(info.applied_fields)}
     n_steps = applied[:, idx["n_steps"]].astype(np.int64)
-    f_act, cmd = applied[:, idx["f_act"]], applied[:, idx["cmd_length_nm"]]
     reset = applied[:, idx["reset_flag"]] != 0
-    area = _areas(info, applied, idx)
-    T = len(applied)
-    keys = ("force", "force_active", "force_passive", "f_bound", "f_overlap", "hs_length")
-    out = {k: np.empty(T) for k in keys}
-    slack = np.empty(T, dtype=bool)
-    k = 0
-    while k < T:
-        if reset[k]:
-            hs.reset()
-        # ticks k..j-1: no reset inside, at most BLOCK_STEPS steps (at least one tick)
-        j, total = k + 1, n_steps[k]
-        while j < T and not reset[j] and total + n_steps[j] <= BLOCK_STEPS:
-            total += n_steps[j]
-            j += 1
-        counts = n_steps[k:j]
-        ends = np.cumsum(counts) - 1
-        keep = counts > 0
-        if total:
-            try:
-                r = hs.run(info.dt_s, np.repeat(f_act[k:j], counts), np.repeat(cmd[k:j], counts))
-            except ModelInputError as exc:
-                raise ReplayError(f"applied records from {t_ns[k]} ns: {exc}") from None
-            for key in keys:
-                out[key][k:j][keep] = r[key][ends[keep]]
-            slack[k:j][keep] = r["slack"][ends[keep]]
-        if not np.all(keep):  # a tick of 0 steps: the state's last outputs (not recorded)
-            last = hs.last
-            for i in np.flatnonzero(~keep):
-                for key, attr in zip(keys, ("force", "force_active", "force_passive",
-                                            "f_bound", "f_overlap", "hs_length"), strict=True):
-                    out[key][k + i] = getattr(last, attr)
-                slack[k + i] = last.slack
-        k = j
-    force = np.where(area > 0, out["force"] * area, out["force"])
+    if info.muscles:
+        commands = [{c: applied[:, idx[f]] for c, f in m.fields.items()} for m in info.muscles]
+        areas = [applied[:, idx[f"{m.name}.cross_section_area_m2"]] for m in info.muscles]
+        resets = [applied[:, idx[f"{m.name}.reset_flag"]] != 0 for m in info.muscles]
+    else:
+        commands = [{name: applied[:, idx[COMMAND_FIELDS[name]]]
+                     for name in driver_command_names(info.driver_config)}]
+        areas, resets = [_areas(info, applied, idx)], []
+    try:
+        per_muscle = loop.replay(n_steps, commands, reset, areas, resets)
+    except ModelInputError as exc:
+        k = exc.args[1]
+        where = ("applied records from" if loop.state_kind == "half_sarcomere"
+                 else "applied record at")
+        raise ReplayError(f"{where} {t_ns[k]} ns: {exc.args[0]}") from None
+    out = per_muscle[0]
+    outputs = {}
+    for m, o in zip(loop.muscles, per_muscle):
+        for k in m.output_keys:
+            key = f"{m.name}/{k}" if m.name else k
+            if key in info.output_topics:
+                outputs[key] = o[k]
     return ReplayResult(
-        t_ns=t_ns, applied=applied, fields=info.applied_fields, force=force,
-        force_stress=out["force"], force_active=out["force_active"],
-        force_passive=out["force_passive"], bound_fraction=out["f_bound"],
-        f_overlap=out["f_overlap"], slack=slack, hs_length=out["hs_length"],
-        backend=hs.backend, steps=int(n_steps.sum()),
-        outputs={"force": force, "bound_fraction": out["f_bound"], "slack": slack,
-                 "hs_length": out["hs_length"]})
-
-
-def _resimulate_driver(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
-                       backend: str | None) -> ReplayResult:
-    """Step a MuscleDriver tick by tick (any mode; see the module docstring)."""
-    drv = make_driver(info, backend)
-    cfg = drv.config
-    idx = {f: i for i, f in enumerate(info.applied_fields)}
-    names = driver_command_names(cfg)
-    cols = [idx[COMMAND_FIELDS[n]] for n in names]
-    n_steps = applied[:, idx["n_steps"]].astype(np.int64)
-    reset = applied[:, idx["reset_flag"]] != 0
-    area = _areas(info, applied, idx)
-    T, dt = len(applied), info.dt_s
-    keys = ("stress_N_per_m2", "force_active_N_per_m2", "force_passive_N_per_m2",
-            "f_overlap")
-    raw = {k: np.empty(T) for k in keys}
-    pub_keys = tuple(k for k in OUTPUT_TYPES if k in info.output_topics)
-    pubs = {k: np.empty(T, dtype=bool if k == "slack" else np.float64) for k in pub_keys}
-    step = drv.step
-    for k in range(T):
-        if reset[k]:
-            drv.reset()
-        n = int(n_steps[k])
-        if n:
-            cmds = {nm: float(applied[k, c]) for nm, c in zip(names, cols, strict=True)}
-            try:
-                o = step(dt, cmds)
-                for _ in range(n - 1):
-                    o = step(dt)
-            except ModelInputError as exc:
-                raise ReplayError(f"applied record at {t_ns[k]} ns: {exc}") from None
-        else:
-            o = drv.last
-        for key in keys:
-            raw[key][k] = o[key]
-        values = published_outputs(o, cfg.mode, float(area[k]), cfg.spindle)
-        for key in pub_keys:
-            pubs[key][k] = values[key]
-    return ReplayResult(
-        t_ns=t_ns, applied=applied, fields=info.applied_fields, force=pubs["force"],
-        force_stress=raw["stress_N_per_m2"], force_active=raw["force_active_N_per_m2"],
-        force_passive=raw["force_passive_N_per_m2"], bound_fraction=pubs["bound_fraction"],
-        f_overlap=raw["f_overlap"], slack=pubs["slack"], hs_length=pubs["hs_length"],
-        backend=drv.model.backend, steps=int(n_steps.sum()), outputs=pubs)
+        t_ns=t_ns, applied=applied, fields=info.applied_fields, force=out["force"],
+        force_stress=out["force_stress"], force_active=out["force_active"],
+        force_passive=out["force_passive"], bound_fraction=out["bound_fraction"],
+        f_overlap=out["f_overlap"], slack=out["slack"], hs_length=out["hs_length"],
+        backend=loop.backend, steps=int(n_steps.sum()), outputs=outputs)
 
 
 @dataclass
@@ -489,7 +468,7 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
     times differ beyond a truncated tail).
     """
     devs, note = [], ""
-    for key in (k for k in OUTPUT_TYPES if k in info.output_topics):
+    for key in info.output_keys:
         topic = info.output_topics[key]
         msgs = rec.messages[topic]
         n = min(len(msgs), result.n_ticks)
@@ -504,7 +483,7 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
             raise ReplayError(f"{topic!r} message {k} is logged at {times[k]} ns, its tick "
                               f"at {result.t_ns[k]} ns")
         sim = result.outputs[key][:n]
-        if key == "slack":
+        if _base_key(key, info.muscles) == "slack":
             got = np.fromiter((bool(m[1]) for m in msgs[:n]), dtype=bool, count=n)
             diff = sim != got
             devs.append(Deviation(key, n, float(np.count_nonzero(diff)),
@@ -562,6 +541,12 @@ def write_csv(path: str | os.PathLike[str], result: ReplayResult) -> None:
         if key in result.outputs:
             names.append(name)
             cols.append(result.outputs[key])
+    for key, values in result.outputs.items():  # several muscles: <muscle>.<output>
+        if key not in CSV_EXTRA_OUTPUTS and key not in ("force", "bound_fraction", "slack",
+                                                        "hs_length"):
+            names.append(key.replace("/", ".", 1))
+            cols.append(values.astype(np.int64).astype(object) if values.dtype == bool
+                        else values)
     try:
         with open(path, "w", encoding="utf-8") as fp:
             fp.write(",".join(names) + "\n")
@@ -581,8 +566,9 @@ def write_mcap(path: str | os.PathLike[str], rec: Recording, info: RunInfo,
     meta["replay_backend"] = result.backend
     applied = info.applied_topic
     topics = {name: FLOAT64 for name in info.command_topics.values()}
-    out_keys = tuple(k for k in OUTPUT_TYPES if k in info.output_topics)
-    topics.update({info.output_topics[k]: OUTPUT_TYPES[k] for k in out_keys})
+    out_keys = info.output_keys
+    topics.update({info.output_topics[k]: OUTPUT_TYPES[_base_key(k, info.muscles)]
+                   for k in out_keys})
     topics[applied] = FLOAT64_MULTI_ARRAY
     qos = {t: rec.channel_metadata.get(t, {}).get("offered_qos_profiles") for t in topics}
     try:
@@ -604,7 +590,8 @@ def write_mcap(path: str | os.PathLike[str], rec: Recording, info: RunInfo,
             if kind == 2:
                 i = v
                 w.write_many(t, tuple(
-                    (info.output_topics[k], bool(result.outputs[k][i]) if k == "slack"
+                    (info.output_topics[k], bool(result.outputs[k][i])
+                     if _base_key(k, info.muscles) == "slack"
                      else float(result.outputs[k][i])) for k in out_keys))
             else:
                 w.write(topic, t, v)
@@ -641,7 +628,8 @@ def format_deviations(devs: Sequence[Deviation]) -> list[str]:
     lines = []
     for d in devs:
         state = "bit-identical" if d.mismatches == 0 else f"{d.mismatches} ticks differ"
-        lines.append(f"  {d.output:15s} max |deviation| {d.max_abs:.3g} {units[d.output]} "
+        unit = units.get(d.output, units.get(d.output.split("/", 1)[-1], ""))
+        lines.append(f"  {d.output:15s} max |deviation| {d.max_abs:.3g} {unit} "
                      f"over {d.compared} ticks: {state}")
     return lines
 
