@@ -96,25 +96,28 @@ def test_bad_mjcf_exits_2_with_one_line(ros_domain, tmp_path: Path) -> None:
 
 
 class FakeMuscle:
-    """An in-test 'muscle' on the graph that answers each /clock with ``force`` (or never)."""
+    """An in-test 'muscle' on the graph: answers each /clock (after the anchor) with
+    muscle_states / muscle_activity stamped with that clock time, carrying ``force`` (or
+    never answers: None), and the MTU length just received (or, stale, the one before)."""
 
     def __init__(self, context, ns: str, force: float | None, stale: bool = False) -> None:
         from rclpy.node import Node
         from rosgraph_msgs.msg import Clock
-        from std_msgs.msg import Bool, Float64
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64
 
         self.node = Node("fake_muscle", namespace=ns, context=context)
         self.force = force
         self.clocks = 0
         self.lock = threading.Lock()
-        self.pubs = {t: self.node.create_publisher(Bool if t == "slack" else Float64, t, 10)
-                     for t in ("force", "spindle/ia_rate", "fiber_length", "slack")}
+        self.pub_states = self.node.create_publisher(JointState, "muscle_states", 10)
+        self.pub_activity = self.node.create_publisher(JointState, "muscle_activity", 10)
         self.node.create_subscription(Float64, "activation", lambda m: None, 10)
         self.node.create_subscription(Float64, "mtu_length_cmd", self._len, 10)
         self.node.create_subscription(Clock, "/clock", self._clock, 10)
         self.lengths = [MUSCLE.rest_mtu_length_m]
         self.stale = stale
-        self._F64, self._Bool = Float64, Bool
+        self._JS = JointState
 
     def _len(self, m) -> None:
         self.lengths.append(m.data)
@@ -125,14 +128,15 @@ class FakeMuscle:
             n = self.clocks
         if self.force is None or n <= 3:  # silent, and no answer to the anchor ticks
             return
-        # the fibre length of the step: the length just received, or (stale) the one before
         length = self.lengths[-2] if self.stale else self.lengths[-1]
-        for t, v in (("force", self.force), ("spindle/ia_rate", 0.0),
-                     ("fiber_length", length)):
-            msg = self._F64()
-            msg.data = float(v)
-            self.pubs[t].publish(msg)
-        self.pubs["slack"].publish(self._Bool(data=False))
+        st = self._JS(name=["muscle"], position=[float(length)], velocity=[0.0],
+                      effort=[float(self.force)])
+        st.header.stamp = m.clock
+        act = self._JS(name=["muscle/bound_fraction", "muscle/slack", "muscle/ia_rate",
+                             "muscle/ii_rate"], position=[0.1, 0.0, 0.0, 0.0])
+        act.header.stamp = m.clock
+        self.pub_states.publish(st)
+        self.pub_activity.publish(act)
 
 
 @pytest.mark.ros

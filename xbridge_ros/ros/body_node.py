@@ -14,12 +14,12 @@ loop) with the muscle in a ``muscle_node`` process (``mode:=mtu``,
    the /clock callback (see docs/hopping.md for the argument and its limit). While
    waiting, the same /clock is re-sent every RESEND_S (the muscle's /clock subscription is
    best effort; the same time again runs no step);
-3. wait for the (k + 1)-th message on each of ``force``, ``spindle/ia_rate``,
-   ``fiber_length`` and ``slack`` (the muscle publishes each once per tick, in order:
-   the message count is the step sequence). No answer within ``muscle_timeout_s`` ->
-   one clear error line, the recording is closed, exit 1 (never a deadlock). The fibre
-   length must equal L_k (rigid tendon) unless the fibre is slack: else the muscle ran
-   on a stale length -> error;
+3. wait for the muscle's stamped outputs of that tick, ``muscle_states`` and
+   ``muscle_activity`` (sensor_msgs/JointState, ``header.stamp`` = the model time of the
+   step, so = t_{k+1} on the shared /clock): F_k = the state's effort, Ia(t_{k+1}) and
+   slack from the activity. No answer within ``muscle_timeout_s`` -> one clear error
+   line, the recording is closed, exit 1 (never a deadlock). The echoed MTU length must
+   equal L_k unless the fibre is slack: else the muscle ran on a stale length -> error;
 4. apply F_k over the step (MuJoCo), publish the body state stamped t_{k+1}.
 
 A non-finite force or Ia -> error, exit 1. Topics (relative names; SI units):
@@ -142,12 +142,15 @@ def _make_node_class():
             self._pub_ff = self.create_publisher(Float64, "reflex/feed_forward", 10)
             self._pub_dia = self.create_publisher(Float64, "reflex/delayed_ia", 10)
             self._cond = threading.Condition()
-            self._inputs: dict[str, list[Any]] = {k: [] for k in
-                                                  ("force", "spindle/ia_rate",
-                                                   "fiber_length", "slack")}
-            self._subs = [self.create_subscription(Bool if topic == "slack" else Float64,
-                                                   topic, self._on_input(topic), qos)
-                          for topic in self._inputs]
+            # the muscle's stamped outputs, keyed by stamp (ns): muscle_states gives
+            # (MTU length m, force N), muscle_activity {quantity: value}
+            self._states: dict[int, tuple[float, float]] = {}
+            self._activity: dict[int, dict[str, float]] = {}
+            self._last_stamp = {"muscle_states": None, "muscle_activity": None}
+            self._subs = [
+                self.create_subscription(JointState, "muscle_states", self._on_states, qos),
+                self.create_subscription(JointState, "muscle_activity", self._on_activity,
+                                         qos)]
             self._Clock, self._Float64, self._Bool = Clock, Float64, Bool
             self._JointState, self._Wrench = JointState, WrenchStamped
             self.writer = None
@@ -164,14 +167,25 @@ def _make_node_class():
             self._thread.start()
 
         # ---------------------------------------------------------------- inputs
-        def _on_input(self, topic: str):
-            lst = self._inputs[topic]
+        @staticmethod
+        def _stamp_ns(msg) -> int:
+            return int(msg.header.stamp.sec) * 10**9 + int(msg.header.stamp.nanosec)
 
-            def cb(msg) -> None:
-                with self._cond:
-                    lst.append(msg.data)
-                    self._cond.notify_all()
-            return cb
+        def _on_states(self, msg) -> None:
+            t = self._stamp_ns(msg)
+            with self._cond:
+                self._last_stamp["muscle_states"] = t
+                if len(msg.position) and len(msg.effort):
+                    self._states[t] = (float(msg.position[0]), float(msg.effort[0]))
+                self._cond.notify_all()
+
+        def _on_activity(self, msg) -> None:
+            t = self._stamp_ns(msg)
+            with self._cond:
+                self._last_stamp["muscle_activity"] = t
+                self._activity[t] = {name.rsplit("/", 1)[-1]: float(v)
+                                     for name, v in zip(msg.name, msg.position)}
+                self._cond.notify_all()
 
         def _open_recording(self, path: str):
             import json
@@ -197,13 +211,14 @@ def _make_node_class():
             except Exception as exc:
                 raise BodyStartupError(f"cannot open record_path {path!r}: {exc}") from None
 
-        def _wait_counts(self, n: int, timeout_s: float, t_ns: int) -> bool:
-            """Wait for n messages on every input; re-send /clock t_ns every RESEND_S (the
-            muscle's /clock subscription is best effort; the same time again runs no step)."""
+        def _wait_stamp(self, t_ns: int, timeout_s: float) -> bool:
+            """Wait for the muscle's outputs stamped t_ns; re-send /clock t_ns every RESEND_S
+            (the muscle's /clock subscription is best effort; the same time again runs no
+            step)."""
             end = time.monotonic() + timeout_s
             resend = time.monotonic() + RESEND_S
             with self._cond:
-                while any(len(v) < n for v in self._inputs.values()):
+                while t_ns not in self._states or t_ns not in self._activity:
                     now = time.monotonic()
                     if now >= end or self.stopping:
                         return False
@@ -252,8 +267,8 @@ def _make_node_class():
                     raise LoopError(
                         f"no muscle_node on the graph after startup_timeout_s="
                         f"{self.startup_timeout_s:g} s (needs subscribers of activation, "
-                        f"mtu_length_cmd and /clock, publishers of force, spindle/ia_rate, "
-                        f"fiber_length, slack in this namespace)")
+                        f"mtu_length_cmd and /clock, publishers of muscle_states and "
+                        f"muscle_activity in this namespace)")
                 time.sleep(0.02)
 
         def _loop(self) -> None:
@@ -277,25 +292,30 @@ def _make_node_class():
                 # the first answer may include the muscle's lazy start-up work (kernel
                 # loading): it gets the start-up timeout
                 timeout = self.muscle_timeout_s if k > 0 else self.first_step_timeout_s
-                if not self._wait_counts(k + 1, timeout, t_ns):
+                if not self._wait_stamp(t_ns, timeout):
                     if self.stopping:
                         raise _Stopped
-                    got = {t: len(x) for t, x in self._inputs.items()}
+                    with self._cond:
+                        last = dict(self._last_stamp)
                     raise LoopError(
                         f"the muscle did not answer step {k} (t = {loop.time_s:.6f} s) within "
-                        f"{timeout:g} s (messages so far: "
-                        + ", ".join(f"{t} {c}" for t, c in got.items())
-                        + f"; expected {k + 1} each); is muscle_node running with "
-                        f"use_sim_time:=true, mode:=mtu, spindle_enabled:=true and "
-                        f"publish_rate_hz:={1.0 / self.config.loop_dt_s:g}?")
+                        f"{timeout:g} s: no muscle_states and muscle_activity stamped "
+                        f"{t_ns} ns (last stamps: "
+                        + ", ".join(f"{t} {v}" for t, v in last.items())
+                        + "); is muscle_node running with use_sim_time:=true, mode:=mtu, "
+                        f"spindle_enabled:=true and publish_rate_hz:="
+                        f"{1.0 / self.config.loop_dt_s:g}?")
                 self.step_wait_s += time.perf_counter() - t_wait
                 with self._cond:
-                    F = self._inputs["force"][k]
-                    ia = self._inputs["spindle/ia_rate"][k]
-                    Lf = self._inputs["fiber_length"][k]
-                    slack = self._inputs["slack"][k]
-                if not slack and math.isfinite(Lf) and abs(Lf - L) > 1e-9 * L:
-                    raise LoopError(f"step {k}: the muscle's fibre length {Lf!r} m is not the "
+                    Lm, F = self._states.pop(t_ns)
+                    act = self._activity.pop(t_ns)
+                    for d in (self._states, self._activity):  # drop anything older
+                        for old in [t for t in d if t < t_ns]:
+                            del d[old]
+                ia = act.get("ia_rate", float("nan"))
+                slack = act.get("slack", 0.0) != 0.0
+                if not slack and math.isfinite(Lm) and abs(Lm - L) > 1e-9 * L:
+                    raise LoopError(f"step {k}: the muscle's MTU length {Lm!r} m is not the "
                                     f"commanded MTU length {L!r} m (a stale command: the "
                                     f"muscle ticked before it held mtu_length_cmd)")
                 t_ph = time.perf_counter()
