@@ -61,7 +61,15 @@ def stop(p: subprocess.Popen) -> str:
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_live_closed_loop_equals_offline_bit_for_bit(ros_domain, tmp_path: Path) -> None:
+def test_live_closed_loop_equals_offline_bit_for_bit(ros_context, spinner,
+                                                     tmp_path: Path) -> None:
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    states: list = []
+    probe = Node("body_probe", context=ros_context)
+    probe.create_subscription(JointState, "/hop/body/joint_states", states.append, 1000)
+    spinner.add(probe)
     mcap = tmp_path / "hop.mcap"
     muscle = start_muscle("/hop")
     try:
@@ -82,6 +90,15 @@ def test_live_closed_loop_equals_offline_bit_for_bit(ros_domain, tmp_path: Path)
     assert rec["ia_rate_spikes_per_s"].max() > 50 and rec["delayed_ia_spikes_per_s"].max() > 50
     assert rec["ground_height_m"].min() == -0.005
     assert np.diff(rec["time_s"]).min() > 0
+    # the published body state: stamped t_{k+1} = anchor 1 s + (k + 1) ms, SI values
+    time.sleep(0.2)
+    assert len(states) >= 100  # (KEEP_LAST 10: a slow reader may miss some)
+    last = states[-1]
+    assert list(last.name) == ["hop_z", "leg"]
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in states])
+    assert stamps[-1] == 10**9 + 350 * 10**6 and np.all(np.diff(stamps) > 0)
+    assert np.all((stamps - 10**9) % 10**6 == 0)
+    assert last.effort[1] == rec["force_N"][-1]  # the muscle force applied in the last step
 
 
 @pytest.mark.ros

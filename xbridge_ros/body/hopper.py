@@ -49,6 +49,7 @@ class BodyState:
         height_m: torso height above the world origin, m.
         velocity_m_per_s: torso vertical velocity, m/s (positive up).
         leg_extension_m: leg joint q, m.
+        leg_velocity_m_per_s: dq/dt, m/s.
         foot_clearance_m: lowest point of the foot above the floor, m (<= 0 in contact).
         contact: the foot touches the floor.
         ground_force_N: normal contact force of the floor on the foot, N.
@@ -61,6 +62,7 @@ class BodyState:
     height_m: float
     velocity_m_per_s: float
     leg_extension_m: float
+    leg_velocity_m_per_s: float
     foot_clearance_m: float
     contact: bool
     ground_force_N: float
@@ -120,6 +122,7 @@ class Hopper:
         self._qz = int(m.jnt_qposadr[ids["hop_z"]])
         self._vz = int(m.jnt_dofadr[ids["hop_z"]])
         self._ql = int(m.jnt_qposadr[ids["leg"]])
+        self._vl = int(m.jnt_dofadr[ids["leg"]])
         self._torso = int(m.jnt_bodyid[ids["hop_z"]])
         self._foot_geom = ids["foot"]
         self._floor_geom = ids["floor"]
@@ -202,6 +205,7 @@ class Hopper:
         return BodyState(time_s=float(d.time), height_m=float(d.xpos[self._torso, 2]),
                          velocity_m_per_s=float(d.qvel[self._vz]),
                          leg_extension_m=float(d.qpos[self._ql]),
+                         leg_velocity_m_per_s=float(d.qvel[self._vl]),
                          foot_clearance_m=foot_z - radius - ground, contact=contact,
                          ground_force_N=fn, ground_height_m=ground,
                          mtu_length_m=self.mtu_length_m,

@@ -96,8 +96,8 @@ def _make_node_class():
 
         def __init__(self, **kwargs: Any) -> None:
             super().__init__("body_node", **kwargs)
+            from rcl_interfaces.msg import ParameterDescriptor
             for name, (default, desc) in PARAMS.items():
-                from rcl_interfaces.msg import ParameterDescriptor
                 self.declare_parameter(name, default, ParameterDescriptor(description=desc))
             v = {n: self.get_parameter(n).value for n in PARAMS}
             if self.get_parameter("use_sim_time").value:
@@ -341,8 +341,7 @@ def _make_node_class():
             js.header.frame_id = "world"
             js.name = ["hop_z", "leg"]
             js.position = [st.height_m, st.leg_extension_m]
-            js.velocity = [st.velocity_m_per_s,
-                           float(self.loop.hopper.data.qvel[1])]
+            js.velocity = [st.velocity_m_per_s, st.leg_velocity_m_per_s]
             js.effort = [st.ground_force_N, r["force_N"]]
             self._pub_js.publish(js)
             w = self._Wrench()
