@@ -14,6 +14,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
@@ -28,6 +29,8 @@
   <!-- chunk compression of the MCAP files, imported through mcap (zstd written, lz4 read) -->
   <exec_depend>python3-zstandard-pip</exec_depend>
   <exec_depend>python3-lz4-pip</exec_depend>
+  <!-- the hopper body (body_node, xbridge experiment hopping) -->
+  <exec_depend>python3-mujoco-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -21,6 +21,7 @@ EXECUTABLES = ("muscle_node", "protocol_player", "xbridge")
 ROSDISTRO_KEYS = {
     "rclpy", "std_msgs", "std_srvs", "rosgraph_msgs", "ament_index_python",
     "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "diagnostic_msgs",
+    "geometry_msgs",
     "python3-numpy", "python3-scipy", "python3-yaml", "python3-matplotlib", "python3-numba",
     "python3-pytest", "python3-hypothesis",
 }
