@@ -22,6 +22,7 @@
   <!-- keys defined in rosdep/xbridge_ros.yaml (pip packages without a rosdistro key) -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
+  <exec_depend>python3-dask-distributed-pip</exec_depend>
 
   <test_depend>builtin_interfaces</test_depend>
   <test_depend>python3-pytest</test_depend>

@@ -18,6 +18,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/protocols", glob("config/protocols/*.yaml")),
+        ("share/" + package_name + "/config/fits", glob("config/fits/*.yaml")),
         ("share/" + package_name + "/msg_defs/std_msgs/msg", glob("msg_defs/std_msgs/msg/*.msg")),
     ],
     # Plain dependencies only: a `pip install .` never pulls ROS wheels over a
@@ -43,6 +44,9 @@ setup(
             "ros-ament-index-python",
         ],
         "fast": ["numba>=0.59"],
+        # model fitting beyond one machine (xbridge fit --local-cluster/--scheduler,
+        # xbridge experiment --sweep ... --dask)
+        "fit": ["dask[distributed]>=2023.1"],
         "test": [
             "pytest>=7",
             "hypothesis>=6",

@@ -14,3 +14,6 @@ python3-ruff-pip:
 python3-rosbags-pip:
   debian: {pip: {packages: [rosbags]}}
   ubuntu: {pip: {packages: [rosbags]}}
+python3-dask-distributed-pip:
+  debian: {pip: {packages: ["dask[distributed]"]}}
+  ubuntu: {pip: {packages: ["dask[distributed]"]}}

@@ -29,7 +29,7 @@ pip_quiet() {
   return "${PIPESTATUS[0]}"
 }
 pip_quiet install --upgrade pip "setuptools>=68,<80" wheel
-pip_quiet install -e ".[ros,fast,test]"
+pip_quiet install -e ".[ros,fast,test,fit]"
 .venv/bin/python -c "import xbridge_ros, rclpy, numba" >/dev/null
 # Compile the numba kernels once now (cached next to the sources), so the first node,
 # test or demo does not pay for it, and parallel processes do not all compile at once.

@@ -18,6 +18,7 @@ SUBCOMMAND_MODULES = (
     "xbridge_ros.cli_experiment",
     "xbridge_ros.cli_replay",
     "xbridge_ros.cli_demo",
+    "xbridge_ros.cli_fit",
 )
 
 

@@ -1,0 +1,65 @@
+# Fit spec of the skeletal_fast preset (docs/fitting.md). Rerun with
+#   nice -n 5 xbridge fit config/fits/skeletal_fast.yaml --out fit_out --seed 15 --local-cluster 2
+# and copy the values of fit_out/skeletal_fast_params.yaml into the preset
+# (xbridge_ros/core/params.py, _PRESETS["skeletal_fast"]).
+name: skeletal_fast
+description: >
+  A fast skeletal half-sarcomere: the two-state model with the thesis rate shapes (Gaussian
+  attachment, piecewise cubic detachment) and every rate constant, the power stroke, the
+  head density and the thick filament / ascending-limb overlap freed, fitted to the
+  DeGroote-Fregly 2016 curves of core/hill.py: steady-state force-velocity over 0..Vmax
+  (Vmax = 10 L0/s, L0 = 1160 nm) by long ramps, active force-length by isometric holds,
+  and an isometric stress of 1.62e5 N m^-2 at L0 (the thesis preset's), at the preset's
+  time step dt = 0.1 ms, with the force-velocity results required to agree with
+  dt = 10 us (dt_check).
+base:
+  preset: thesis
+  max_rate_per_s: 20000
+dt_s: 1.0e-4
+seed: 15
+parameters:
+  attach_rate_per_s:          {start: 1000,   min: 50,     max: 20000, log: true}
+  attach_width_factor:        {start: 2.0,    min: 0.05,   max: 50,    log: true}
+  detach_base_per_s:          {start: 250,    min: 1,      max: 2000,  log: true}
+  detach_offset_per_s:        {start: 0.3,    min: 0,      max: 1000}
+  detach_neg_coeff_per_s_nm3: {start: 1.0,    min: 0.001,  max: 10000, log: true}
+  detach_neg_x_nm:            {start: -6,     min: -15,    max: 0}
+  detach_pos_coeff_per_s_nm3: {start: 1.0,    min: 0.001,  max: 1000,  log: true}
+  detach_pos_x_nm:            {start: -2,     min: -15,    max: 10}
+  x_ps_nm:                    {start: 8,      min: 2.5,    max: 12}
+  head_density_per_m2:        {start: 2.0e16, min: 5.0e15, max: 2.0e17, log: true}
+  thick_filament_nm:          {start: 815,    min: 700,    max: 950}
+  overlap_falloff_per_nm:     {start: 0.002,  min: 0.0005, max: 0.005, log: true}
+targets:
+  - name: force_velocity
+    kind: force_velocity
+    source: degroote_fregly
+    v_max_L0_per_s: 10
+    velocities_L0_per_s: [0, 0.5, 1, 1.5, 2, 3, 4, 5, 6, 7, 8, 9, 10]
+    settle_s: 0.1
+    ramp_nm: 100
+    max_ramp_s: 0.1
+    min_ramp_s: 0.01
+    weight: 2
+  - name: force_length
+    kind: force_length
+    source: degroote_fregly
+    lengths_nm: [700, 800, 900, 1000, 1080, 1160, 1250, 1350, 1450, 1550, 1650, 1750]
+    settle_s: 0.15
+    weight: 1
+  - name: isometric_stress
+    kind: force_length
+    source: degroote_fregly
+    normalize: none
+    sigma_max_N_per_m2: 1.62e5
+    lengths_nm: [1140, 1160, 1180]
+    settle_s: 0.15
+    weight: 0.5
+dt_check:
+  dt_s: 1.0e-5
+  tolerance: 0.01
+  weight: 1
+  targets: [force_velocity]
+fit:
+  global: {popsize: 6, maxiter: 80, tol: 0.01, chunk_size: 24}
+  local: {loss: soft_l1, f_scale: 0.1, max_nfev: 40}
