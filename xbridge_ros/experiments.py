@@ -272,7 +272,14 @@ def analyze_force_velocity(run: Run) -> dict[str, Any]:
     falls to zero, the thesis's definition; ``bridge_zero_velocity`` is where bridge force
     alone does. Bridge force is proportional to activation in this model, so the latter is
     the same at every activation and the shift of the former with activation comes from P.
+    Both are read 25 ms into 50 ms ramps: transients of bridge elasticity that scale as
+    1 / ramp duration (``ramp_zero_crossing_velocity_L0_per_s`` names the first for what it
+    is). ``steady_state_max_shortening_velocity_L0_per_s`` is the unloaded steady-state
+    speed (long ramps until the bound distribution is steady, offset removed; the same at
+    every activation; :func:`xbridge_ros.fitting.curves.steady_state_vmax_L0_per_s`).
     """
+    from .fitting.curves import steady_state_vmax_L0_per_s
+
     v = _sweep_array(run, "v_L0_per_s")
     fa = _sweep_array(run, "f_act")
     F = run.readouts["force"]
@@ -296,6 +303,7 @@ def analyze_force_velocity(run: Run) -> dict[str, Any]:
             "max_lengthening_bridge_force_over_isometric":
                 float(Fa[s][leng].max()) / float(Fa[s][i0]),
             "max_shortening_velocity_L0_per_s": vmax,
+            "ramp_zero_crossing_velocity_L0_per_s": vmax,
             "max_shortening_velocity_nm_per_s": vmax * L0_NM,
             "bridge_zero_velocity_L0_per_s": _bridge_zero_velocity(v[s], Fa[s]),
             "min_bridge_force_N_per_m2": float(Fa[s].min()),
@@ -308,8 +316,14 @@ def analyze_force_velocity(run: Run) -> dict[str, Any]:
             "hill_force_at_minus_8_L0_per_s_over_isometric": float(
                 hill.force_velocity(-8.0)),
         }
+    p0 = run.expansion.params[0]
+    steady = steady_state_vmax_L0_per_s(p0, p0.recommended_dt_s or run.expansion.dt_s)
     return {"passive_offset_N_per_m2": offset, "read_at_nm": 1392.0,
-            "velocities": int(np.unique(v).size), "by_activation": per}
+            "velocities": int(np.unique(v).size), "by_activation": per,
+            "steady_state_max_shortening_velocity_L0_per_s": steady,
+            "steady_state_max_shortening_velocity_nm_per_s": steady * L0_NM,
+            "steady_state_method": "long ramps at L0 to a steady bound distribution, "
+                                   "bridge force only (offset removed), activation 1"}
 
 
 def analyze_ramp_hold(run: Run) -> dict[str, Any]:

@@ -62,6 +62,11 @@ class HalfSarcomereParams:
         thesis's force-velocity experiment applies one); 0 by default.
     Slack
         ``min_length_nm``: the half-sarcomere never becomes shorter (nm).
+    Time step
+        ``recommended_dt_s`` (s): the model step the set is made for; 0 (default) makes no
+        recommendation. Fast rates need a short step (``skeletal_fast``: 1e-4 s, converged
+        to 2 % of force against 1e-5 s); muscle_node then runs several model steps per
+        tick. The equations do not use it.
     """
 
     # strain grid
@@ -93,6 +98,8 @@ class HalfSarcomereParams:
     k1_per_s: float = 200.0
     k2_per_s: float = 3.0
     k3_per_s_nm4: float = 0.01
+    # numerics: the time step the parameter set is meant to run at (0 = no recommendation)
+    recommended_dt_s: float = 0.0
     # passive force
     passive_mode: str = "off"
     k_passive_N_per_m2_per_nm: float = 100.0
@@ -131,7 +138,7 @@ class HalfSarcomereParams:
             "attach_width_factor", "detach_base_per_s", "detach_offset_per_s",
             "detach_neg_coeff_per_s_nm3", "detach_pos_coeff_per_s_nm3", "k1_per_s",
             "k2_per_s", "k3_per_s_nm4", "k_passive_N_per_m2_per_nm",
-            "passive_sigma_N_per_m2", "passive_offset_N_per_m2",
+            "passive_sigma_N_per_m2", "passive_offset_N_per_m2", "recommended_dt_s",
         )
         for name in non_negative:
             if getattr(self, name) < 0:

@@ -1,0 +1,208 @@
+"""Steady-state force-velocity of a parameter set, and the figures of a fitted preset.
+
+Force-velocity here is the *steady state*: by long constant-velocity ramps (the protocol
+of :class:`~xbridge_ros.fitting.targets.ForceVelocityTarget`, run as one batch) or by
+isotonic releases (:func:`xbridge_ros.core.force_control.run_isotonic_release`, the lab
+method), never a force read 25 ms into a 50 ms ramp (a transient of bridge elasticity,
+which scales as 1 / ramp duration; MODEL_SPEC "Rates").
+
+:func:`preset_figures` computes what ``docs/fitting.md`` and
+``docs/figures/skeletal_fast_summary.json`` report for a preset: steady-state Vmax,
+force-velocity error against the DeGroote-Fregly curve over 0..Vmax, isometric stress,
+the short-range-stiffness peak of a first stretch, its loss on a second, its recovery time
+constant with rest, the elastic drop on small steps and the time-step convergence.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..core.hill import HillMuscle
+from ..core.model import HalfSarcomereBatch
+from ..core.params import HalfSarcomereParams
+from ..core.rates import rates_per_s
+from .targets import ForceVelocityTarget
+
+
+def steady_ramp_seconds(params: HalfSarcomereParams) -> float:
+    """Longest ramp a steady-state point needs: 8 / (slowest detachment rate), 0.05..5 s."""
+    _, g = rates_per_s(params)
+    return float(np.clip(8.0 / float(np.min(g)), 0.05, 5.0))
+
+
+def steady_force_velocity(params: HalfSarcomereParams, velocities_L0_per_s: Any,
+                          dt_s: float | None = None, f_act: float = 1.0,
+                          ramp_nm: float = 100.0, max_ramp_s: float | None = None,
+                          settle_s: float | None = None,
+                          backend: str = "auto") -> dict[str, np.ndarray]:
+    """Steady-state force (bridges + passive) over isometric force, by long ramps.
+
+    Each velocity (L0/s, + = shortening) is a cell of one batch: isometric at ``f_act``,
+    then a ramp at that velocity whose command reaches L0 on the last step; the ramp
+    lasts ``ramp_nm`` / v, at most ``max_ramp_s`` (default :func:`steady_ramp_seconds`)
+    and at least 10 ms. ``dt_s`` defaults to ``params.recommended_dt_s`` or 1 ms.
+    Returns ``velocity_L0_per_s``, ``force_over_isometric``, ``force_iso_N_per_m2``.
+    """
+    v = np.asarray(velocities_L0_per_s, dtype=float)
+    dt = dt_s or params.recommended_dt_s or 1e-3
+    max_ramp = max_ramp_s or steady_ramp_seconds(params)
+    settle = settle_s if settle_s is not None else max(0.1, min(1.0, max_ramp))
+    t = ForceVelocityTarget(name="fv", kind="force_velocity", weight=1.0, x=v,
+                            data=np.zeros(v.size), scale=1.0, f_act=f_act, settle_s=settle,
+                            ramp_nm=ramp_nm, max_ramp_s=max_ramp, min_ramp_s=0.01)
+    proto = t.protocol(dt, params)
+    batch = HalfSarcomereBatch(params, n_cells=proto.n_cells,
+                               initial_length_nm=proto.initial_length_nm, backend=backend)
+    force = np.empty(proto.n_cells)
+    T = proto.n_steps
+    for k in range(0, T, 2000):
+        out = batch.run(dt, proto.f_act[k:k + 2000], proto.cmd_length_nm[k:k + 2000])
+        force = out["force"][-1]
+    return {"velocity_L0_per_s": v, "force_over_isometric": force[:-1] / force[-1],
+            "force_iso_N_per_m2": float(force[-1])}
+
+
+#: A steady force below this fraction of isometric counts as zero (slack, rounding).
+ZERO_FORCE_FRACTION = 1e-6
+
+
+def _first_zero(v: np.ndarray, F: np.ndarray) -> tuple[float, float] | None:
+    """The interval of the first fall of F from above to at most ZERO_FORCE_FRACTION."""
+    for j in range(1, v.size):
+        if F[j - 1] > ZERO_FORCE_FRACTION >= F[j]:
+            return float(v[j - 1]), float(v[j])
+    return None
+
+
+def steady_state_vmax_L0_per_s(params: HalfSarcomereParams, dt_s: float | None = None,
+                               f_act: float = 1.0, backend: str = "auto") -> float:
+    """Unloaded steady-state shortening velocity (L0/s): where steady bridge force falls to 0.
+
+    Any constant offset force (``passive_offset_N_per_m2``) is removed first: this is the
+    speed at which the bridges themselves bear nothing. Found on a geometric velocity grid
+    from 1e-4 to 100 L0/s, then refined on a linear grid inside the bracket and
+    interpolated. NaN if the force never falls to zero there.
+    """
+    p = params.replace(passive_offset_N_per_m2=0.0)
+    v = np.geomspace(1e-4, 100.0, 49)
+    F = steady_force_velocity(p, v, dt_s, f_act, backend=backend)["force_over_isometric"]
+    br = _first_zero(v, F)
+    if br is None:
+        return math.nan
+    v2 = np.linspace(br[0], br[1], 17)
+    F2 = steady_force_velocity(p, v2, dt_s, f_act, backend=backend)["force_over_isometric"]
+    br2 = _first_zero(v2, F2)
+    if br2 is None:
+        return br[1]
+    j = int(np.searchsorted(v2, br2[1]))
+    f1, f2 = F2[j - 1], max(F2[j], 0.0)
+    return float(v2[j - 1] + f1 * (v2[j] - v2[j - 1]) / (f1 - f2)) if f1 != f2 else br2[1]
+
+
+def hill_error(params: HalfSarcomereParams, v_max_L0_per_s: float = 10.0, n: int = 21,
+               dt_s: float | None = None, backend: str = "auto") -> dict[str, Any]:
+    """Steady-state F/F_iso against the DeGroote-Fregly curve over 0..Vmax (n velocities)."""
+    v = np.linspace(0.0, v_max_L0_per_s, n)
+    fv = steady_force_velocity(params, v, dt_s, backend=backend)
+    hill = np.asarray(HillMuscle(L0_nm=params.optimal_length_nm,
+                                 v_max_L0_per_s=v_max_L0_per_s).force_velocity(v))
+    err = fv["force_over_isometric"] - hill
+    return {"velocity_L0_per_s": v.tolist(),
+            "model_force_over_isometric": fv["force_over_isometric"].tolist(),
+            "hill_force_over_isometric": hill.tolist(),
+            "rms_error": float(np.sqrt(np.mean(err ** 2))),
+            "max_abs_error": float(np.max(np.abs(err))),
+            "force_iso_N_per_m2": fv["force_iso_N_per_m2"]}
+
+
+# ------------------------------------------------------------------ experiments
+def protocol_variant(name: str, params: dict[str, Any] | None = None, dt_s: float | None = None,
+                     vars_: dict[str, Any] | None = None, sweep: dict[str, Any] | None = None,
+                     quick: bool = False):
+    """A protocol of config/protocols with its params, dt_s, vars or sweep changed.
+
+    ``params`` entries replace the protocol's (a ``preset`` key replaces the whole
+    mapping's preset and keeps the protocol's other entries, e.g. a force offset).
+    """
+    import copy
+
+    from ..core.protocols import load_protocol, spec_from_dict
+
+    spec = load_protocol(name, quick=quick)
+    raw = copy.deepcopy(spec.raw)
+    raw.pop("quick", None)
+    if params:
+        base = dict(raw.get("params") or {})
+        base.update(params)
+        raw["params"] = base
+    if dt_s is not None:
+        raw["dt_s"] = float(dt_s)
+    if vars_:
+        raw["vars"] = {**(raw.get("vars") or {}), **vars_}
+    if sweep:
+        raw["sweep"] = {**(raw.get("sweep") or {}), **sweep}
+    return spec_from_dict(raw, source=f"{spec.source} (modified)", default_name=spec.name)
+
+
+def run_variant(spec) -> Any:
+    """Run a protocol spec as :func:`xbridge_ros.experiments.run_experiment` does (no files)."""
+    from ..experiments import ANALYSES, analyze_generic, run_protocol
+
+    run = run_protocol(spec, progress=False)
+    run.summary = ANALYSES.get(spec.analysis or "", analyze_generic)(run)
+    return run
+
+
+def recovery_time_constant_s(rest_s: Any, excess_third: Any, excess_first: float) -> float:
+    """Rest after which the third stretch's peak excess has regained 63.2 % (1 - 1/e) of
+    what the second stretch lost: interpolated in the rest times (nan if never)."""
+    rest = np.asarray(rest_s, dtype=float)
+    ex = np.asarray(excess_third, dtype=float)
+    goal = ex[0] + (1.0 - math.exp(-1.0)) * (excess_first - ex[0])
+    if excess_first <= ex[0]:
+        return 0.0
+    above = np.flatnonzero(ex >= goal)
+    if above.size == 0:
+        return math.nan
+    j = int(above[0])
+    if j == 0:
+        return float(rest[0])
+    return float(rest[j - 1] + (goal - ex[j - 1]) * (rest[j] - rest[j - 1]) / (ex[j] - ex[j - 1]))
+
+
+def history_figures(params_map: dict[str, Any], dt_s: float, rest_s: list[float],
+                    pre_hold_s: float = 1.0) -> dict[str, Any]:
+    """The history experiment (three stretches at 118.2 nm/s) at the given rests."""
+    spec = protocol_variant("history", params_map, dt_s,
+                            vars_={"pre_hold_s": pre_hold_s, "max_rest_s": max(rest_s)},
+                            sweep={"rest_s": list(rest_s)})
+    s = run_variant(spec).summary
+    tau = recovery_time_constant_s(s["rest_s"], s["peak_excess_third_N_per_m2"],
+                                   s["peak_excess_first_N_per_m2"])
+    return {"rest_s": s["rest_s"],
+            "first_stretch_peak_N_per_m2": s["initial_peak_first_N_per_m2"],
+            "first_stretch_peak_excess_N_per_m2": s["peak_excess_first_N_per_m2"],
+            "second_stretch_peak_excess_N_per_m2": s["peak_excess_second_N_per_m2"],
+            "third_stretch_peak_excess_N_per_m2": s["peak_excess_third_N_per_m2"],
+            "recovery_time_constant_s": tau}
+
+
+def dt_convergence(params_map: dict[str, Any], names: tuple[str, ...], dt_s: float,
+                   fine_dt_s: float) -> dict[str, Any]:
+    """Largest force difference between dt_s and fine_dt_s on each experiment (quick form),
+    over every variant and every step of dt_s, as a fraction of the largest |force|."""
+    out: dict[str, Any] = {}
+    k = int(round(dt_s / fine_dt_s))
+    for name in names:
+        runs = [run_variant(protocol_variant(name, params_map, d, quick=True))
+                for d in (dt_s, fine_dt_s)]
+        a = runs[0].outputs["force"]
+        b = runs[1].outputs["force"][k - 1::k][:a.shape[0]]
+        scale = float(np.max(np.abs(b)))
+        out[name] = {"max_abs_difference_N_per_m2": float(np.max(np.abs(a - b))),
+                     "max_abs_force_N_per_m2": scale,
+                     "relative": float(np.max(np.abs(a - b))) / scale if scale else 0.0}
+    return out
