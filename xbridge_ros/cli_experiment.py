@@ -48,6 +48,14 @@ def add_parser(sub) -> None:
                         "shorter holds; fewer phases or rest values for the extension "
                         "experiments), as the tests use")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--sweep", action="append", metavar="PARAM=VALUES", default=None,
+                   help="sweep a model parameter over values (V1,V2,... or linspace(a,b,n) "
+                        "or geomspace(a,b,n)); repeat for a grid; writes NAME_sweep.json/.csv "
+                        "(xbridge_ros.fitting.sweep)")
+    p.add_argument("--dask", metavar="N", type=int, default=None,
+                   help="run the sweep's points on a Dask LocalCluster of N worker processes")
+    p.add_argument("--scheduler", metavar="ADDR", default=None,
+                   help="run the sweep's points on the Dask cluster of this scheduler")
     p.set_defaults(func=run)
 
 
@@ -81,6 +89,10 @@ def _run_extension(args: argparse.Namespace) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``xbridge experiment``."""
+    if args.sweep or args.dask or args.scheduler:
+        from .fitting.sweep import run_sweep_cli
+
+        return run_sweep_cli(args)
     if args.name in EXTENSION_EXPERIMENTS:
         return _run_extension(args)
     if args.name in PLAYER_ONLY_PROTOCOLS:

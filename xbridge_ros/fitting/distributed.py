@@ -33,34 +33,48 @@ def _import_distributed() -> Any:
     return distributed
 
 
+def connect(scheduler: str | None, n_workers: int = 2,
+            timeout_s: float = CONNECT_TIMEOUT_S) -> tuple[Any, Any]:
+    """(client, close function): a client of ``scheduler``, or of a new LocalCluster of
+    ``n_workers`` single-threaded worker processes (closed by the close function)."""
+    distributed = _import_distributed()
+    if scheduler:
+        try:
+            client = distributed.Client(scheduler, timeout=timeout_s)
+        except (OSError, TimeoutError) as exc:
+            raise FitError(f"the Dask scheduler at {scheduler} does not answer within "
+                           f"{timeout_s:g} s ({type(exc).__name__}); start it, or drop "
+                           "--scheduler to use a local cluster") from None
+        except ValueError as exc:
+            raise FitError(f"--scheduler {scheduler!r}: {exc}") from None
+        return client, client.close
+    if n_workers < 1:
+        raise FitError(f"local cluster: n_workers={n_workers!r} must be >= 1")
+    cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                       processes=True, dashboard_address=None,
+                                       silence_logs=40)
+    client = distributed.Client(cluster)
+
+    def close() -> None:
+        try:
+            client.close()
+        finally:
+            cluster.close()
+
+    return client, close
+
+
 class DaskEvaluator:
     """Population evaluator on Dask; a context manager (closes the cluster it started)."""
 
     def __init__(self, objective: Objective, scheduler: str | None = None,
                  n_workers: int = 2, chunk_size: int | None = None,
                  timeout_s: float = CONNECT_TIMEOUT_S) -> None:
-        distributed = _import_distributed()
         self.objective = objective
         self.chunk_size = chunk_size or objective.spec.global_options.chunk_size
-        self._cluster = None
-        if scheduler:
-            try:
-                self.client = distributed.Client(scheduler, timeout=timeout_s)
-            except (OSError, TimeoutError) as exc:
-                raise FitError(f"the Dask scheduler at {scheduler} does not answer within "
-                               f"{timeout_s:g} s ({type(exc).__name__}); start it, or drop "
-                               "--scheduler to use a local cluster") from None
-            except ValueError as exc:
-                raise FitError(f"--scheduler {scheduler!r}: {exc}") from None
-            self.description = f"dask scheduler {scheduler}"
-        else:
-            if n_workers < 1:
-                raise FitError(f"local cluster: n_workers={n_workers!r} must be >= 1")
-            self._cluster = distributed.LocalCluster(
-                n_workers=n_workers, threads_per_worker=1, processes=True,
-                dashboard_address=None, silence_logs=40)
-            self.client = distributed.Client(self._cluster)
-            self.description = f"dask LocalCluster, {n_workers} worker process(es)"
+        self.client, self._close = connect(scheduler, n_workers, timeout_s)
+        self.description = (f"dask scheduler {scheduler}" if scheduler else
+                            f"dask LocalCluster, {n_workers} worker process(es)")
         self._remote = self.client.scatter(objective, broadcast=True)
 
     def __call__(self, Z: np.ndarray) -> np.ndarray:
@@ -73,11 +87,7 @@ class DaskEvaluator:
 
     def close(self) -> None:
         """Close the client, and the local cluster if this evaluator started it."""
-        try:
-            self.client.close()
-        finally:
-            if self._cluster is not None:
-                self._cluster.close()
+        self._close()
 
     def __enter__(self) -> DaskEvaluator:
         return self
