@@ -454,6 +454,15 @@ def _scale(where: str, d: dict, F: np.ndarray) -> float:
     return float(np.max(np.abs(F))) or 1.0
 
 
+def _at_rest(info: Any) -> bool:
+    """True when the recording's start state is the rest state (no head bound)."""
+    state = info.start_state
+    if info.start_state_kind == "driver":
+        state = state.get("mech", {})
+    n = np.asarray(state.get("n", np.ones(1)))
+    return bool(np.all(n == 0)) and info.start_steps_since_reset == 0
+
+
 def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path) -> Target:
     from ..node_recording import is_plain_length_mode
     from ..recording import RecordingError
@@ -469,7 +478,7 @@ def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path) 
         raise FitError(f"{where}: {path} was recorded in {cfg.mode} mode with "
                        f"{cfg.activation} activation{' and a spindle' if cfg.spindle else ''};"
                        " the fit replays length mode with direct activation only")
-    if info.start_state is not None:
+    if info.start_state is not None and not _at_rest(info):
         raise FitError(f"{where}: {path} starts mid-run (~/record started after the model "
                        "had run); fit a recording that starts from rest")
     idx = {f: i for i, f in enumerate(info.applied_fields)}
