@@ -316,8 +316,11 @@ def test_dt_check_penalises_step_size_dependence() -> None:
     z = spec.start_internal
     diffs = obj.dt_differences(z)["fv"]
     R = obj.residuals_chunk(z[None, :])[0]
-    assert np.allclose(R[4:], 0.5 * diffs / 0.01)  # sqrt(1 / 4) * diff / tolerance
-    assert np.max(np.abs(diffs)) > 1e-4  # the check sees the dt dependence
+    # sqrt(1 / 4) * (|diff| - tolerance)+ / tolerance, with the sign of diff
+    want = 0.5 * np.sign(diffs) * np.maximum(0.0, np.abs(diffs) - 0.01) / 0.01
+    assert np.allclose(R[4:], want)
+    assert np.max(np.abs(diffs)) > 0.011  # the check sees the dt dependence
+    assert np.count_nonzero(R[4:]) >= 1 and R[4] == 0.0  # within tolerance costs nothing
     assert "below the spec's dt_s" in _err(_with(dt_check={"dt_s": 1e-2}))
     assert "not a force_length or force_velocity target" in _err(_with(
         dt_check={"dt_s": 1e-4, "targets": ["nope"]}))

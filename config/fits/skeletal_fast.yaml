@@ -6,7 +6,8 @@ name: skeletal_fast
 description: >
   A fast skeletal half-sarcomere: the two-state model with the thesis rate shapes (Gaussian
   attachment, piecewise cubic detachment) and every rate constant, the power stroke, the
-  head density and the thick filament / ascending-limb overlap freed, fitted to the
+  head density, the strain per length change (compliance_factor) and the thick filament /
+  ascending-limb overlap freed, fitted to the
   DeGroote-Fregly 2016 curves of core/hill.py: steady-state force-velocity over 0..Vmax
   (Vmax = 10 L0/s, L0 = 1160 nm) by long ramps, active force-length by isometric holds,
   and an isometric stress of 1.62e5 N m^-2 at L0 (the thesis preset's), at the preset's
@@ -18,18 +19,19 @@ base:
 dt_s: 1.0e-4
 seed: 15
 parameters:
-  attach_rate_per_s:          {start: 1000,   min: 50,     max: 20000, log: true}
-  attach_width_factor:        {start: 2.0,    min: 0.05,   max: 50,    log: true}
-  detach_base_per_s:          {start: 250,    min: 1,      max: 2000,  log: true}
-  detach_offset_per_s:        {start: 0.3,    min: 0,      max: 1000}
-  detach_neg_coeff_per_s_nm3: {start: 1.0,    min: 0.001,  max: 10000, log: true}
-  detach_neg_x_nm:            {start: -6,     min: -15,    max: 0}
-  detach_pos_coeff_per_s_nm3: {start: 1.0,    min: 0.001,  max: 1000,  log: true}
-  detach_pos_x_nm:            {start: -2,     min: -15,    max: 10}
-  x_ps_nm:                    {start: 8,      min: 2.5,    max: 12}
-  head_density_per_m2:        {start: 2.0e16, min: 5.0e15, max: 2.0e17, log: true}
-  thick_filament_nm:          {start: 815,    min: 700,    max: 950}
-  overlap_falloff_per_nm:     {start: 0.002,  min: 0.0005, max: 0.005, log: true}
+  attach_rate_per_s:          {start: 145.7,   min: 20,     max: 20000, log: true}
+  attach_width_factor:        {start: 0.7473,  min: 0.05,   max: 50,    log: true}
+  detach_base_per_s:          {start: 94.47,   min: 1,      max: 2000,  log: true}
+  detach_offset_per_s:        {start: 0.0,     min: 0,      max: 1000}
+  detach_neg_coeff_per_s_nm3: {start: 0.175,   min: 0.001,  max: 10000, log: true}
+  detach_neg_x_nm:            {start: -5.361,  min: -15,    max: 0}
+  detach_pos_coeff_per_s_nm3: {start: 0.1456,  min: 0.001,  max: 1000,  log: true}
+  detach_pos_x_nm:            {start: -2.295,  min: -15,    max: 10}
+  x_ps_nm:                    {start: 7.983,   min: 2.5,    max: 12}
+  compliance_factor:          {start: 0.18,    min: 0.1,    max: 0.5}
+  head_density_per_m2:        {start: 2.399e+16, min: 5.0e+15, max: 2.0e+17, log: true}
+  thick_filament_nm:          {start: 799.2,   min: 700,    max: 950}
+  overlap_falloff_per_nm:     {start: 0.0009463, min: 0.0005, max: 0.005, log: true}
 targets:
   - name: force_velocity
     kind: force_velocity
@@ -57,9 +59,9 @@ targets:
     weight: 0.5
 dt_check:
   dt_s: 1.0e-5
-  tolerance: 0.01
+  tolerance: 0.015
   weight: 1
   targets: [force_velocity]
 fit:
-  global: {popsize: 6, maxiter: 80, tol: 0.01, chunk_size: 24}
+  global: {popsize: 6, maxiter: 60, tol: 0.01, chunk_size: 39}
   local: {loss: soft_l1, f_scale: 0.1, max_nfev: 40}

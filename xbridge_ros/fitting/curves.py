@@ -163,7 +163,7 @@ def recovery_time_constant_s(rest_s: Any, excess_third: Any, excess_first: float
     ex = np.asarray(excess_third, dtype=float)
     goal = ex[0] + (1.0 - math.exp(-1.0)) * (excess_first - ex[0])
     if excess_first <= ex[0]:
-        return 0.0
+        return 0.0  # nothing lost on the second stretch: nothing to recover
     above = np.flatnonzero(ex >= goal)
     if above.size == 0:
         return math.nan
@@ -187,22 +187,164 @@ def history_figures(params_map: dict[str, Any], dt_s: float, rest_s: list[float]
             "first_stretch_peak_excess_N_per_m2": s["peak_excess_first_N_per_m2"],
             "second_stretch_peak_excess_N_per_m2": s["peak_excess_second_N_per_m2"],
             "third_stretch_peak_excess_N_per_m2": s["peak_excess_third_N_per_m2"],
+            "second_stretch_loses_peak": bool(
+                s["peak_excess_second_N_per_m2"] < 0.9 * s["peak_excess_first_N_per_m2"]),
             "recovery_time_constant_s": tau}
 
 
 def dt_convergence(params_map: dict[str, Any], names: tuple[str, ...], dt_s: float,
                    fine_dt_s: float) -> dict[str, Any]:
-    """Largest force difference between dt_s and fine_dt_s on each experiment (quick form),
-    over every variant and every step of dt_s, as a fraction of the largest |force|."""
+    """Force differences between dt_s and fine_dt_s on each experiment (quick form).
+
+    ``readouts_relative``: the largest difference of the experiment's force readouts (the
+    results it reports: forces at its read points, peaks, holds), over every variant, as a
+    fraction of the largest |force| of the fine run. ``traces_relative``: the same over
+    every step of dt_s of the whole force traces (stricter: it includes the first
+    milliseconds after an activation step, where attachment with A held over a step lags).
+    """
     out: dict[str, Any] = {}
     k = int(round(dt_s / fine_dt_s))
+    force_quantities = ("force", "force_active", "force_passive")
     for name in names:
         runs = [run_variant(protocol_variant(name, params_map, d, quick=True))
                 for d in (dt_s, fine_dt_s)]
         a = runs[0].outputs["force"]
         b = runs[1].outputs["force"][k - 1::k][:a.shape[0]]
-        scale = float(np.max(np.abs(b)))
-        out[name] = {"max_abs_difference_N_per_m2": float(np.max(np.abs(a - b))),
-                     "max_abs_force_N_per_m2": scale,
-                     "relative": float(np.max(np.abs(a - b))) / scale if scale else 0.0}
+        scale = float(np.max(np.abs(b))) or 1.0
+        worst, which = 0.0, None
+        for r in runs[0].spec.readouts:
+            if r.quantity in force_quantities:
+                d = float(np.nanmax(np.abs(runs[0].readouts[r.name] - runs[1].readouts[r.name])))
+                if d >= worst:
+                    worst, which = d, r.name
+        out[name] = {"max_abs_force_N_per_m2": scale,
+                     "readouts_max_abs_difference_N_per_m2": worst,
+                     "readouts_relative": worst / scale, "worst_readout": which,
+                     "traces_max_abs_difference_N_per_m2": float(np.max(np.abs(a - b))),
+                     "traces_relative": float(np.max(np.abs(a - b))) / scale}
     return out
+
+
+# ------------------------------------------------------------------ a preset's figures
+#: Experiments whose time-step convergence the preset figures check (quick forms).
+CONVERGENCE_EXPERIMENTS = ("force_length", "force_velocity", "ramp_hold_velocity",
+                           "ramp_hold_length", "small_steps", "history")
+#: Rest times (s) of the history experiment for a fast preset.
+FAST_REST_S = [0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0]
+
+
+def force_length_error(params: HalfSarcomereParams, lengths_nm: Any, dt_s: float,
+                       settle_s: float = 0.3) -> dict[str, Any]:
+    """Isometric F/F_iso(L0) against the DeGroote-Fregly active force-length curve."""
+    L = np.asarray(lengths_nm, dtype=float)
+    cells = np.append(L, params.optimal_length_nm)
+    n = int(round(settle_s / dt_s))
+    out = HalfSarcomereBatch(params, n_cells=cells.size, initial_length_nm=cells).run(
+        dt_s, np.ones((n, cells.size)), np.broadcast_to(cells, (n, cells.size)))
+    F = out["force"][-1]
+    model = F[:-1] / F[-1]
+    hill = np.asarray(HillMuscle(L0_nm=params.optimal_length_nm).active_force_length(L))
+    return {"length_nm": L.tolist(), "model_force_over_isometric": model.tolist(),
+            "hill_force_over_isometric": hill.tolist(),
+            "rms_error": float(np.sqrt(np.mean((model - hill) ** 2))),
+            "max_abs_error": float(np.max(np.abs(model - hill)))}
+
+
+def isotonic_check(params: HalfSarcomereParams, dt_s: float,
+                   loads: tuple[float, ...] = (0.1, 0.3, 0.5)) -> dict[str, Any]:
+    """Isotonic releases (force control, the lab method) at a few loads, against the
+    DeGroote-Fregly velocity at the same load: window 5..15 ms after the release (the
+    half-sarcomere stays near the plateau)."""
+    from ..core.force_control import run_isotonic_release
+    from ..core.hill import force_velocity_inverse
+
+    r = run_isotonic_release(params, load_fractions=loads, dt_s=dt_s, settle_s=0.2,
+                             release_s=0.015, window_s=(0.005, 0.015))
+    v = r["velocity_nm_per_s"] / params.optimal_length_nm
+    hill_v = -np.asarray(force_velocity_inverse(np.asarray(loads))) * 10.0
+    return {"load_fraction": list(loads), "velocity_L0_per_s": v.tolist(),
+            "hill_velocity_L0_per_s": hill_v.tolist(), "slack": r["slack"].tolist()}
+
+
+def preset_figures(name: str, fine_dt_s: float = 1e-5, v_max_L0_per_s: float = 10.0,
+                   quick: bool = False) -> dict[str, Any]:
+    """What docs/fitting.md reports for a preset (see the module docstring).
+
+    ``quick`` skips the slow parts (history, small steps, isotonic releases, convergence
+    on the experiments) and keeps those the tests recompute.
+    """
+    from ..core.params import preset
+
+    p = preset(name)
+    dt = p.recommended_dt_s or 1e-3
+    fv = hill_error(p, v_max_L0_per_s, n=21, dt_s=dt)
+    fv_fine = hill_error(p, v_max_L0_per_s, n=21, dt_s=fine_dt_s)
+    lengthening = steady_force_velocity(p, [-0.5, -1.0, -5.0], dt)["force_over_isometric"]
+    out: dict[str, Any] = {
+        "preset": name, "recommended_dt_s": p.recommended_dt_s, "dt_s": dt,
+        "isometric_stress_N_per_m2": fv["force_iso_N_per_m2"],
+        "steady_state_max_shortening_velocity_L0_per_s": steady_state_vmax_L0_per_s(p, dt),
+        "steady_state_force_velocity": fv,
+        "steady_state_force_velocity_fine_dt": {
+            "dt_s": fine_dt_s,
+            "max_abs_difference_from_dt": float(np.max(np.abs(
+                np.subtract(fv["model_force_over_isometric"],
+                            fv_fine["model_force_over_isometric"]))))},
+        "lengthening_force_over_isometric": {
+            "velocity_L0_per_s": [-0.5, -1.0, -5.0], "model": lengthening.tolist(),
+            "hill": np.asarray(HillMuscle().force_velocity([-0.5, -1.0, -5.0])).tolist()},
+        "force_length": force_length_error(
+            p, [700, 800, 900, 1000, 1080, 1160, 1250, 1350, 1450, 1550, 1650, 1750], dt),
+    }
+    if quick:
+        return out
+    out["isotonic_releases"] = isotonic_check(p, dt)
+    out["history"] = history_figures({"preset": name}, dt, FAST_REST_S, pre_hold_s=0.5)
+    ss = run_variant(protocol_variant("small_steps", {"preset": name}, dt)).summary
+    out["small_steps"] = {k: ss[k] for k in (
+        "step_nm", "force_before_N_per_m2", "force_drop_per_nm_N_per_m2",
+        "expected_drop_per_nm_N_per_m2", "max_f_bound_change_during_step",
+        "recovered_fraction_at_end")}
+    out["dt_convergence"] = dt_convergence({"preset": name}, CONVERGENCE_EXPERIMENTS, dt,
+                                           fine_dt_s)
+    return out
+
+
+def thesis_reference() -> dict[str, Any]:
+    """The thesis preset's history and small-step figures, for comparison."""
+    h = history_figures({"preset": "thesis"}, 1e-3, [0.0, 1.0, 2.0, 3.0, 5.0, 10.0])
+    ss = run_variant(protocol_variant("small_steps", {"preset": "thesis"})).summary
+    return {"history": h, "small_steps_force_drop_per_nm_N_per_m2":
+            ss["force_drop_per_nm_N_per_m2"],
+            "steady_state_max_shortening_velocity_L0_per_s":
+            steady_state_vmax_L0_per_s(preset_thesis())}
+
+
+def preset_thesis() -> HalfSarcomereParams:
+    from ..core.params import preset
+
+    return preset("thesis")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m xbridge_ros.fitting.curves PRESET --out FILE.json``: the figures."""
+    import argparse
+    import json
+
+    from .report import _clean
+
+    ap = argparse.ArgumentParser(description="figures of a fitted preset (JSON)")
+    ap.add_argument("preset")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--fine-dt", type=float, default=1e-5)
+    a = ap.parse_args(argv)
+    data = preset_figures(a.preset, a.fine_dt)
+    data["thesis_reference"] = thesis_reference()
+    with open(a.out, "w") as h:
+        h.write(json.dumps(_clean(data), indent=2) + "\n")
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

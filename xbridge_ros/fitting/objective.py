@@ -168,8 +168,9 @@ class Objective:
         for j, k in enumerate(self._fine_index):
             rs, fs = self.layout.residual_slices[k], self.fine.layout.residual_slices[j]
             m = rs.stop - rs.start
-            extra.append(np.sqrt(chk.weight / m) * (coarse[:, rs] - fine[:, fs])
-                         / chk.tolerance)
+            diff = coarse[:, rs] - fine[:, fs]
+            over = np.maximum(0.0, np.abs(diff) - chk.tolerance) * np.sign(diff)
+            extra.append(np.sqrt(chk.weight / m) * over / chk.tolerance)
         return np.concatenate([R, *extra], axis=1)
 
     def model_values(self, z: np.ndarray) -> list[np.ndarray]:

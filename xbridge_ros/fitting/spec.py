@@ -88,11 +88,12 @@ class LocalOptions:
 class DtCheck:
     """Time-step convergence as part of the objective.
 
-    The curve targets named in ``targets`` are also run at the finer ``dt_s``; residual i
-    is sqrt(weight / m) (value_i at the spec's dt - value_i at dt_s) / tolerance, so a
-    parameter set whose results depend on the step size by more than ``tolerance`` (in the
-    targets' units: fractions of isometric force for normalised curves) costs about
-    ``weight``.
+    The curve targets named in ``targets`` are also run at the finer ``dt_s``. With d_i =
+    value_i at the spec's dt - value_i at dt_s, residual i is sqrt(weight / m)
+    sign(d_i) max(0, |d_i| - tolerance) / tolerance: step-size dependence within
+    ``tolerance`` (in the targets' units: fractions of isometric force for normalised
+    curves) costs nothing, and a set whose every point is off by twice the tolerance costs
+    ``weight`` / 2.
     """
 
     dt_s: float
