@@ -16,6 +16,7 @@ description: >
 base:
   preset: thesis
   max_rate_per_s: 20000
+  recommended_dt_s: 1.0e-4     # not used by the equations: tells muscle_node the step
 dt_s: 1.0e-4
 seed: 15
 parameters:

@@ -271,6 +271,27 @@ _PRESETS: dict[str, HalfSarcomereParams] = {
         rate_set="gaussian_quartic",
         description="MyoSim-style rates: Gaussian attachment, quartic detachment "
                     "(illustrative constants, not fitted)"),
+    # produced by `xbridge fit config/fits/skeletal_fast.yaml` (docs/fitting.md); the same
+    # values as config/fits/skeletal_fast_params.yaml (a test checks they agree)
+    "skeletal_fast": HalfSarcomereParams(
+        max_rate_per_s=20000.0,
+        attach_rate_per_s=106.1415985968332,
+        attach_width_factor=33.03192581142947,
+        detach_base_per_s=56.96712661805419,
+        detach_offset_per_s=132.8220024469833,
+        detach_neg_coeff_per_s_nm3=0.01612781450708823,
+        detach_neg_x_nm=-8.500449639093615,
+        detach_pos_coeff_per_s_nm3=3.3339970720688075,
+        detach_pos_x_nm=2.1255624160914723,
+        x_ps_nm=7.474689180681633,
+        compliance_factor=0.1000107280738934,
+        head_density_per_m2=4.021614280948126e+16,
+        thick_filament_nm=793.9863413468664,
+        overlap_falloff_per_nm=0.001423604564628924,
+        recommended_dt_s=0.0001,
+        description="fitted by xbridge fit config/fits/skeletal_fast.yaml (seed 15) to the "
+                    "DeGroote-Fregly 2016 force-length and steady-state force-velocity "
+                    "curves (Vmax 10 L0/s); run at dt = 1e-4 s; docs/fitting.md"),
 }
 
 
@@ -280,7 +301,9 @@ def preset_names() -> tuple[str, ...]:
 
 
 def preset(name: str) -> HalfSarcomereParams:
-    """A named parameter set: ``thesis`` (default), ``thesis_passive``, ``gaussian_quartic``."""
+    """A named parameter set: ``thesis`` (default), ``thesis_passive``, ``gaussian_quartic``,
+    ``skeletal_fast`` (fitted to the DeGroote-Fregly curves, Vmax 10 L0/s; run it at its
+    ``recommended_dt_s`` = 0.1 ms; see docs/fitting.md)."""
     try:
         return _PRESETS[name]
     except KeyError:

@@ -4,8 +4,10 @@ The Jacobian is by forward differences in the optimiser's coordinates, all of it
 in one batch (the point and its n perturbations are one population). The parameter
 uncertainty is the Gauss-Newton covariance at the solution, s^2 (J^T J)^-1 with
 s^2 = sum(r^2) / (m - n), reported as one standard deviation in the parameter's own unit
-(for a log-scaled parameter, p ln(10) sd(log10 p)); parameters the data do not determine
-(a singular J^T J) get an infinite uncertainty.
+(for a log-scaled parameter, p ln(10) sd(log10 p)), with a pseudo-inverse where J^T J is
+singular: parameters the data do not determine (a share in a direction of J without a
+singular value) get an infinite uncertainty, the others a finite one (see
+:func:`uncertainty`).
 """
 
 from __future__ import annotations
@@ -49,23 +51,31 @@ def _fd_points(z: np.ndarray, lower: np.ndarray, upper: np.ndarray,
 
 def uncertainty(spec: FitSpec, z: np.ndarray, J: np.ndarray,
                 r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(sd in internal coordinates, sd in own units, correlation matrix)."""
+    """(sd in internal coordinates, sd in own units, correlation matrix).
+
+    The covariance is s^2 V diag(1/w^2) V^T over the singular values w of J above 1e-8
+    of the largest (a pseudo-inverse of J^T J); a parameter with a share above 1e-3 in
+    a dropped direction (the data do not determine it, e.g. a rate of a strain range no
+    head reaches) gets an infinite sd, and its correlations are NaN.
+    """
     m, n = J.shape
     dof = max(1, m - n)
     s2 = float(np.sum(r ** 2)) / dof
-    JTJ = J.T @ J
     try:
-        cond = np.linalg.cond(JTJ)
-        cov = np.linalg.inv(JTJ) * s2 if math.isfinite(cond) and cond < 1e14 else None
+        _, w, Vt = np.linalg.svd(J, full_matrices=False)
     except np.linalg.LinAlgError:
-        cov = None
-    if cov is None:
-        sd_i = np.full(n, math.inf)
-        corr = np.full((n, n), math.nan)
-    else:
-        sd_i = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            corr = cov / np.outer(sd_i, sd_i)
+        w, Vt = np.zeros(n), np.eye(n)
+    keep = w > 1e-8 * (w[0] if w.size and w[0] > 0 else 1.0)
+    V = Vt.T
+    cov = (V[:, keep] / w[keep] ** 2) @ V[:, keep].T * s2
+    undetermined = np.any(np.abs(V[:, ~keep]) > 1e-3, axis=1) if np.any(~keep) \
+        else np.zeros(n, dtype=bool)
+    sd_i = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    sd_i[undetermined] = math.inf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = cov / np.outer(sd_i, sd_i)
+    corr[undetermined, :] = math.nan
+    corr[:, undetermined] = math.nan
     vals = np.array([p.from_internal(zi) for p, zi in zip(spec.parameters, z)])
     scale = np.array([v * math.log(10.0) if p.log else 1.0
                       for p, v in zip(spec.parameters, vals)])
