@@ -206,7 +206,9 @@ def dt_convergence(params_map: dict[str, Any], names: tuple[str, ...], dt_s: flo
     k = int(round(dt_s / fine_dt_s))
     force_quantities = ("force", "force_active", "force_passive")
     for name in names:
-        runs = [run_variant(protocol_variant(name, params_map, d, quick=True))
+        from ..experiments import run_protocol
+
+        runs = [run_protocol(protocol_variant(name, params_map, d, quick=True), progress=False)
                 for d in (dt_s, fine_dt_s)]
         a = runs[0].outputs["force"]
         b = runs[1].outputs["force"][k - 1::k][:a.shape[0]]
