@@ -88,3 +88,27 @@ def test_sweep_on_dask_equals_in_process(cluster, tmp_path) -> None:
     assert data["grid"] == grid
     header = (tmp_path / "a" / "small_steps_sweep.csv").read_text().splitlines()[0]
     assert header.startswith("k_cb_N_per_m,x_ps_nm,")
+
+
+def test_cli_local_cluster_equals_in_process(tmp_path, capsys) -> None:
+    import yaml
+
+    from xbridge_ros.cli import main as xbridge
+
+    spec_path = tmp_path / "s.yaml"
+    d = json.loads(json.dumps(SPEC))
+    d["fit"] = {"global": {"popsize": 3, "maxiter": 2, "chunk_size": 4},
+                "local": {"max_nfev": 2}}
+    spec_path.write_text(yaml.safe_dump(d))
+    outs = []
+    for extra in ([], ["--local-cluster", "2"]):
+        rc = xbridge(["fit", str(spec_path), "--out", str(tmp_path / f"o{len(outs)}"),
+                      "--seed", "3", "--no-progress", *extra])
+        out = capsys.readouterr().out
+        assert rc == 0
+        outs.append([line for line in out.splitlines() if not line.startswith("wrote")])
+    # the same values, uncertainties and cost lines (the wall time differs)
+    assert [x for x in outs[0] if "cost" not in x] == [x for x in outs[1] if "cost" not in x]
+    assert outs[0][-1].split(",")[0] == outs[1][-1].split(",")[0]
+    rep = json.loads((tmp_path / "o1" / "dask_equal_report.json").read_text())
+    assert rep["evaluator"] == "dask LocalCluster, 2 worker process(es)"

@@ -27,7 +27,7 @@ def add_parser(sub) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--scheduler", metavar="ADDR", default=None,
                        help="evaluate the batches on the Dask cluster of this scheduler "
-                            "(e.g. tcp://10.0.0.5:8786)")
+                            "(e.g. tcp://scheduler-host:8786)")
     where.add_argument("--local-cluster", metavar="N", type=int, default=None,
                        help="evaluate the batches on a Dask LocalCluster of N worker "
                             "processes on this machine")
