@@ -40,7 +40,7 @@ SPEC = {
 @pytest.fixture(scope="module")
 def cluster():
     c = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                 dashboard_address=None, silence_logs=40)
+                                 dashboard_address=":0", silence_logs=40)
     yield c
     c.close()
 

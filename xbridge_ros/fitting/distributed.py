@@ -51,7 +51,7 @@ def connect(scheduler: str | None, n_workers: int = 2,
     if n_workers < 1:
         raise FitError(f"local cluster: n_workers={n_workers!r} must be >= 1")
     cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=1,
-                                       processes=True, dashboard_address=None,
+                                       processes=True, dashboard_address=":0",
                                        silence_logs=40)
     client = distributed.Client(cluster)
 
