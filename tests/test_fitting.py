@@ -335,3 +335,20 @@ def test_invalid_parameter_sets_are_penalised_not_run() -> None:
     R = Objective(spec).residuals_chunk(np.array([[-6.0, -3.0], [-2.0, -8.0]]))
     assert np.all(R[1] == PENALTY) and np.all(np.abs(R[0]) < 1)
     assert math.isfinite(float(R[0].sum()))
+
+
+def test_experiment_sweep_cli(tmp_path, capsys) -> None:
+    rc = xbridge(["experiment", "small_steps", "--quick", "--out", str(tmp_path),
+                  "--no-progress", "--sweep", "k_cb_N_per_m=0.001,0.002"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "2 point(s), in-process" in out
+    data = json.loads((tmp_path / "small_steps_sweep.json").read_text())
+    drops = [p["summary"]["force_drop_per_nm_N_per_m2"] for p in data["points"]]
+    assert drops[1] == pytest.approx(2 * drops[0], rel=0.03)  # stiffness doubles with k_cb
+    for bad, msg in ((["--sweep", "nope=1"], "'nope' is not a numeric parameter"),
+                     (["--sweep", "x_ps_nm=linspace(1,2)"], "expected NAME=V1,V2"),
+                     (["--sweep", "k_cb_N_per_m=-1"], "k_cb_N_per_m=-1.0 must be > 0"),
+                     (["--dask", "2"], "give --sweep")):
+        rc = xbridge(["experiment", "small_steps", "--quick", "--out", str(tmp_path), *bad])
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("\n") == 1 and msg in err, err

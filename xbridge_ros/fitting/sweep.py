@@ -57,7 +57,11 @@ def parse_sweep(items: list[str]) -> dict[str, list[float]]:
                 fn = np.linspace if m.group(1) == "linspace" else np.geomspace
                 values = [float(v) for v in fn(a, b, int(n))]
             else:
-                values = [float(v) for v in text.split(",")]
+                try:
+                    values = [float(v) for v in text.split(",")]
+                except ValueError:
+                    raise ValueError("expected NAME=V1,V2,... or NAME=linspace(a,b,n) or "
+                                     "NAME=geomspace(a,b,n)") from None
         except ValueError as exc:
             raise FitError(f"--sweep {item!r}: {exc}") from None
         if not all(math.isfinite(v) for v in values):
