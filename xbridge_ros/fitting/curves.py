@@ -253,18 +253,25 @@ def force_length_error(params: HalfSarcomereParams, lengths_nm: Any, dt_s: float
 
 
 def isotonic_check(params: HalfSarcomereParams, dt_s: float,
-                   loads: tuple[float, ...] = (0.1, 0.3, 0.5)) -> dict[str, Any]:
+                   loads: tuple[float, ...] = (0.3, 0.5, 0.7)) -> dict[str, Any]:
     """Isotonic releases (force control, the lab method) at a few loads, against the
-    DeGroote-Fregly velocity at the same load: window 5..15 ms after the release (the
-    half-sarcomere stays near the plateau)."""
+    DeGroote-Fregly velocity at the same load.
+
+    The release starts at the long end of the force-length plateau (thin filament + bare
+    zone, 1200 nm for the thesis filaments) and the velocity is fitted 10..25 ms after it,
+    so that the half-sarcomere shortens across the plateau (full overlap) while it is
+    measured; loads below 0.3 shorten too fast to stay on the 80 nm plateau that long.
+    """
     from ..core.force_control import run_isotonic_release
     from ..core.hill import force_velocity_inverse
 
+    start = params.thin_filament_nm + params.bare_zone_nm
     r = run_isotonic_release(params, load_fractions=loads, dt_s=dt_s, settle_s=0.2,
-                             release_s=0.015, window_s=(0.005, 0.015))
+                             release_s=0.025, window_s=(0.01, 0.025), length_nm=start)
     v = r["velocity_nm_per_s"] / params.optimal_length_nm
     hill_v = -np.asarray(force_velocity_inverse(np.asarray(loads))) * 10.0
-    return {"load_fraction": list(loads), "velocity_L0_per_s": v.tolist(),
+    return {"load_fraction": list(loads), "start_length_nm": start,
+            "window_s": [0.01, 0.025], "velocity_L0_per_s": v.tolist(),
             "hill_velocity_L0_per_s": hill_v.tolist(), "slack": r["slack"].tolist()}
 
 
