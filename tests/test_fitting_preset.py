@@ -104,3 +104,14 @@ def test_force_velocity_reports_steady_state_beside_ramp_crossing() -> None:
         assert fv["ramp_zero_crossing_velocity_L0_per_s"] == \
             fv["max_shortening_velocity_L0_per_s"]
         assert steady < 0.2 * fv["ramp_zero_crossing_velocity_L0_per_s"]
+
+
+def test_isotonic_releases_meet_their_documented_speeds(documented) -> None:
+    from xbridge_ros.fitting.curves import isotonic_check
+
+    r = isotonic_check(preset("skeletal_fast"), 1e-4)
+    d = documented["isotonic_releases"]
+    assert r["velocity_L0_per_s"] == pytest.approx(d["velocity_L0_per_s"], rel=1e-6)
+    assert not any(r["slack"])
+    # the lab method agrees with the Hill-type speeds to about 10 % (docs/fitting.md)
+    assert r["velocity_L0_per_s"] == pytest.approx(r["hill_velocity_L0_per_s"], rel=0.12)
