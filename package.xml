@@ -31,6 +31,7 @@
   <exec_depend>python3-lz4-pip</exec_depend>
   <!-- the hopper body (body_node, xbridge experiment hopping) -->
   <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>python3-dask-distributed-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -20,6 +20,7 @@ setup(
         ("share/" + package_name + "/config/protocols", glob("config/protocols/*.yaml")),
         ("share/" + package_name + "/config/models",
          glob("config/models/*.xml") + glob("config/models/*.yaml")),
+        ("share/" + package_name + "/config/fits", glob("config/fits/*.yaml")),
         ("share/" + package_name + "/msg_defs/std_msgs/msg", glob("msg_defs/std_msgs/msg/*.msg")),
     ],
     # Plain dependencies only: a `pip install .` never pulls ROS wheels over a
@@ -51,6 +52,9 @@ setup(
         "fast": ["numba>=0.59"],
         # optional: xbridge simulate reads/writes *.parquet (much faster than CSV)
         "parquet": ["pyarrow>=14"],
+        # model fitting beyond one machine (xbridge fit --local-cluster/--scheduler,
+        # xbridge experiment --sweep ... --dask)
+        "fit": ["dask[distributed]>=2023.1"],
         "test": [
             "pytest>=7",
             "hypothesis>=6",

@@ -23,3 +23,6 @@ python3-rosbags-pip:
 python3-mujoco-pip:
   debian: {pip: {packages: [mujoco]}}
   ubuntu: {pip: {packages: [mujoco]}}
+python3-dask-distributed-pip:
+  debian: {pip: {packages: ["dask[distributed]"]}}
+  ubuntu: {pip: {packages: ["dask[distributed]"]}}

@@ -69,6 +69,11 @@ class HalfSarcomereParams:
         bound fraction, with no passive force over the step's lengths, the
         half-sarcomere is unloaded and follows the command (ordinary length
         control, not slack). Both 0 give the model from before these rules.
+    Time step
+        ``recommended_dt_s`` (s): the model step the set is made for; 0 (default) makes no
+        recommendation. Fast rates need a short step (``skeletal_fast``: 1e-4 s, converged
+        to 2 % of force against 1e-5 s); muscle_node then runs several model steps per
+        tick. The equations do not use it.
     """
 
     # strain grid
@@ -100,6 +105,8 @@ class HalfSarcomereParams:
     k1_per_s: float = 200.0
     k2_per_s: float = 3.0
     k3_per_s_nm4: float = 0.01
+    # numerics: the time step the parameter set is meant to run at (0 = no recommendation)
+    recommended_dt_s: float = 0.0
     # passive force
     passive_mode: str = "off"
     k_passive_N_per_m2_per_nm: float = 100.0
@@ -140,7 +147,7 @@ class HalfSarcomereParams:
             "attach_width_factor", "detach_base_per_s", "detach_offset_per_s",
             "detach_neg_coeff_per_s_nm3", "detach_pos_coeff_per_s_nm3", "k1_per_s",
             "k2_per_s", "k3_per_s_nm4", "k_passive_N_per_m2_per_nm",
-            "passive_sigma_N_per_m2", "passive_offset_N_per_m2",
+            "passive_sigma_N_per_m2", "passive_offset_N_per_m2", "recommended_dt_s",
         )
         for name in non_negative:
             if getattr(self, name) < 0:
@@ -293,6 +300,27 @@ _PRESETS: dict[str, HalfSarcomereParams] = {
         rate_set="gaussian_quartic",
         description="MyoSim-style rates: Gaussian attachment, quartic detachment "
                     "(illustrative constants, not fitted)"),
+    # produced by `xbridge fit config/fits/skeletal_fast.yaml` (docs/fitting.md); the same
+    # values as config/fits/skeletal_fast_params.yaml (a test checks they agree)
+    "skeletal_fast": HalfSarcomereParams(
+        max_rate_per_s=20000.0,
+        attach_rate_per_s=106.1415985968332,
+        attach_width_factor=33.03192581142947,
+        detach_base_per_s=56.96712661805419,
+        detach_offset_per_s=132.8220024469833,
+        detach_neg_coeff_per_s_nm3=0.01612781450708823,
+        detach_neg_x_nm=-8.500449639093615,
+        detach_pos_coeff_per_s_nm3=3.3339970720688075,
+        detach_pos_x_nm=2.1255624160914723,
+        x_ps_nm=7.474689180681633,
+        compliance_factor=0.1000107280738934,
+        head_density_per_m2=4.021614280948126e+16,
+        thick_filament_nm=793.9863413468664,
+        overlap_falloff_per_nm=0.001423604564628924,
+        recommended_dt_s=0.0001,
+        description="fitted by xbridge fit config/fits/skeletal_fast.yaml (seed 15) to the "
+                    "DeGroote-Fregly 2016 force-length and steady-state force-velocity "
+                    "curves (Vmax 10 L0/s); run at dt = 1e-4 s; docs/fitting.md"),
 }
 
 
@@ -302,7 +330,9 @@ def preset_names() -> tuple[str, ...]:
 
 
 def preset(name: str) -> HalfSarcomereParams:
-    """A named parameter set: ``thesis`` (default), ``thesis_passive``, ``gaussian_quartic``."""
+    """A named parameter set: ``thesis`` (default), ``thesis_passive``, ``gaussian_quartic``,
+    ``skeletal_fast`` (fitted to the DeGroote-Fregly curves, Vmax 10 L0/s; run it at its
+    ``recommended_dt_s`` = 0.1 ms; see docs/fitting.md)."""
     try:
         return _PRESETS[name]
     except KeyError:
