@@ -57,3 +57,27 @@ def msg_defs_dir() -> Path:
 def models_dir() -> Path:
     """The directory of the shipped body models (``config/models``: MJCF, muscle files)."""
     return _locate("config/models")
+
+
+def executable(name: str) -> str:
+    """Path of one of the package's executables (``muscle_node``, ``body_node``, ...): next
+    to this Python, on PATH, or where ``ros2 run`` looks (``<package prefix>/lib/
+    xbridge_ros/NAME``). Raises FileNotFoundError with a one-line hint."""
+    import shutil
+
+    here = Path(sys.executable).parent / name
+    if here.is_file():
+        return str(here)
+    found = shutil.which(name)
+    if found:
+        return found
+    try:
+        from ament_index_python.packages import get_package_prefix
+
+        exe = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name
+        if exe.is_file():
+            return str(exe)
+    except Exception:  # ament index not importable or package not registered
+        pass
+    raise FileNotFoundError(f"cannot find the executable {name!r} (run scripts/setup.sh, or "
+                            "source your ROS workspace)")

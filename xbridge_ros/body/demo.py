@@ -10,10 +10,8 @@ waits for the body to finish, stops the muscle, re-runs the recording offline
 
 from __future__ import annotations
 
-import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -25,15 +23,9 @@ START_TIMEOUT_S = 60.0
 
 
 def _exe(name: str) -> str:
-    here = Path(sys.executable).parent / name
-    if here.is_file():
-        return str(here)
-    found = shutil.which(name)
-    if found:
-        return found
-    from ..cli.errors import UserError
+    from ..cli.demo import find_executable
 
-    raise UserError(f"cannot find the executable {name!r} (run scripts/setup.sh)")
+    return find_executable(name)
 
 
 def run_hopping_demo(out_dir: str | Path, duration_s: float = 1.5) -> int:

@@ -18,11 +18,11 @@ import queue
 import shutil
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
+from .. import resources
 from .errors import UserError
 
 NAMESPACE = "/xbridge_demo"
@@ -58,24 +58,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def find_executable(name: str) -> str:
-    """Path of one of the package's executables: next to this Python, on PATH, or where
-    ``ros2 run`` looks (``<package prefix>/lib/xbridge_ros/NAME``)."""
-    here = Path(sys.executable).parent / name
-    if here.is_file():
-        return str(here)
-    found = shutil.which(name)
-    if found:
-        return found
+    """Path of one of the package's executables (:func:`xbridge_ros.resources.executable`);
+    UserError if it is not installed."""
     try:
-        from ament_index_python.packages import get_package_prefix
-
-        exe = Path(get_package_prefix("xbridge_ros")) / "lib" / "xbridge_ros" / name
-        if exe.is_file():
-            return str(exe)
-    except Exception:  # ament index not importable or package not registered
-        pass
-    raise UserError(f"cannot find the executable {name!r} (run scripts/setup.sh, or source "
-                    "your ROS workspace)")
+        return resources.executable(name)
+    except FileNotFoundError as exc:
+        raise UserError(str(exc)) from None
 
 
 class _Process:
