@@ -306,3 +306,19 @@ def test_stamped_commands_apply_at_their_step_and_replay_exactly(interpolation) 
     pub = np.array([r.published for r in records])
     for i, key in enumerate(fresh.output_keys):
         assert np.array_equal(out[key][pub], np.array([v[i] for v in values])), key
+
+
+def test_a_plain_command_arriving_during_a_tick_with_stamped_ones_is_kept() -> None:
+    """The loop holds the stamped commands' last values after a tick, and only those: an
+    activation stored while the tick runs (after its snapshot) is not overwritten."""
+    loop = _length_loop()
+    t0 = 10**9
+    loop.tick(lambda: t0)
+    loop.timed.add(0, "length_cmd_nm", t0 + 2 * MS, 1170.0)
+
+    def clock() -> int:
+        loop.commands.set("activation", 0.7)  # arrives during the tick
+        return t0 + 5 * MS
+
+    loop.tick(clock)
+    assert loop.commands.values == {"activation": 0.7, "length_cmd_nm": 1170.0}

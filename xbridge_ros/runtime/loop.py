@@ -444,9 +444,9 @@ class MuscleLoop:
             sched, dt = self.scheduler, self.dt_s
             c = sched.consumed
             ends = [sched.t0_ns + round((c - n + j) * dt * 1e9) for j in range(1, n + 1)]
-            segments = self.timed.segments(cmds, ends)
+            segments, timed_keys = self.timed.segments(cmds, ends)
         else:
-            segments = [(n, cmds)]
+            segments, timed_keys = [(n, cmds)], ()
         first = self.steps_since_reset
         steps = self._steps
         error, r, done, bad, residual = "", None, 0, 0, math.nan
@@ -470,10 +470,9 @@ class MuscleLoop:
                     k == len(segments) - 1))
             done += done_k
             bad += bad_k
-        if len(segments) > 1 or segments[0][1] is not cmds:  # hold what the last step used
-            for m, used in zip(self.muscles, segments[-1][1]):
-                for name, value in used.items():
-                    m.commands.hold(name, value)
+        last = segments[-1][1]
+        for i, name in timed_keys:  # hold what the last step used of the stamped commands
+            self.muscles[i].commands.hold(name, last[i][name])
         self.ticks += 1
         self.unconverged_steps += bad
         if done == 0 or error:

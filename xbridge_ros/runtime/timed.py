@@ -74,8 +74,10 @@ class TimedCommands:
         return values[k - 1] + (values[k] - values[k - 1]) * ((t - t0) / (t1 - t0))
 
     def segments(self, held: Sequence[Mapping[str, float]], step_end_ns: Sequence[int]
-                 ) -> list[tuple[int, tuple[dict[str, float], ...]]]:
-        """The tick's steps as runs of equal commands: ``[(n_steps, commands per muscle)]``.
+                 ) -> tuple[list[tuple[int, tuple[dict[str, float], ...]]],
+                            set[tuple[int, str]]]:
+        """The tick's steps as runs of equal commands: ``([(n_steps, commands per muscle)],
+        the (muscle, command name) pairs that had samples)``.
 
         Args:
             held: per muscle, the commands held (the values before any sample applies).
@@ -83,7 +85,8 @@ class TimedCommands:
 
         Afterwards the samples used are consumed (for ``linear``, the last one at or before
         the tick's end is kept as the start of the next line); the commands the last step
-        used are returned last, for the caller to hold.
+        used are returned last, for the caller to hold (only the pairs that had samples: a
+        plain command that arrived during the tick must not be overwritten).
         """
         with self._lock:
             q = {k: (list(ts), list(vs)) for k, (ts, vs) in self._q.items()}
@@ -106,4 +109,4 @@ class TimedCommands:
                 out[-1] = (out[-1][0] + 1, cmds)
             else:
                 out.append((1, cmds))
-        return out
+        return out, set(q)
