@@ -28,11 +28,12 @@ whole (nothing applied) with a throttled warning that names the muscle.
 
 from __future__ import annotations
 
-import math
+import threading
 from collections.abc import Sequence
 from typing import Any
 
 from builtin_interfaces.msg import Time
+from rclpy.event_handler import PublisherEventCallbacks
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -64,12 +65,18 @@ class MuscleStateOutputs:
     """
 
     def __init__(self, node: Any, loop: MuscleLoop, labels: Sequence[str], qos: Any,
-                 overrides: Any = None) -> None:
+                 overrides: Any = None, lock: Any = None) -> None:
         self._loop = loop
-        self._pub = node.create_publisher(JointState, "muscle_states", qos,
-                                          qos_overriding_options=overrides)
-        self._pub_activity = node.create_publisher(JointState, "muscle_activity", qos,
-                                                   qos_overriding_options=overrides)
+        self._lock = lock if lock is not None else threading.RLock()
+        # subscriber counts kept by the publishers' matched events: no count call per tick
+        # (two of them cost about 2 % of a core at 1 kHz in the node's busy process)
+        self._subs = {"states": 0, "activity": 0}
+        self._pub = node.create_publisher(
+            JointState, "muscle_states", qos, qos_overriding_options=overrides,
+            event_callbacks=PublisherEventCallbacks(matched=self._matched("states")))
+        self._pub_activity = node.create_publisher(
+            JointState, "muscle_activity", qos, qos_overriding_options=overrides,
+            event_callbacks=PublisherEventCallbacks(matched=self._matched("activity")))
         self._msg = JointState(name=list(labels))
         self._activity = JointState()
         # per muscle: how to get its SI length, and where its activity values are
@@ -92,43 +99,64 @@ class MuscleStateOutputs:
             self._activity_index.append(idx)
         self._activity.name = names
         self._force_index = [m.output_keys.index("force") for m in loop.muscles]
-        n = len(loop.muscles)
-        self._last_length: list[float] = [math.nan] * n
-        self._last_t_ns: list[int | None] = [None] * n
+        # the last two ticks' (outputs, stamp ns, muscles reset before it): the velocity is
+        # taken between them only when a state is published
+        self._prev: tuple | None = None
+        self._latest: tuple | None = None
+        self._reset: set[int] = set()
 
     def forget(self, index: int | None = None) -> None:
         """After a reset: the next velocity of that muscle (None: of every muscle) is 0."""
-        for i in range(len(self._last_t_ns)) if index is None else (index,):
-            self._last_t_ns[i] = None
+        self._reset.update(range(len(self._force_index)) if index is None else (index,))
 
     def publish(self, values: Sequence[Sequence[Any]]) -> None:
         """Publish the outputs of a tick (per muscle, in its output keys' order)."""
-        states = self._pub.get_subscription_count()
-        activity = self._pub_activity.get_subscription_count()
         t_ns = self._loop.scheduler.model_time_ns
         if t_ns is None:
             return
+        reset = frozenset(self._reset) if self._reset else frozenset()
+        self._reset.clear()
+        self._prev, self._latest = self._latest, (values, t_ns, reset)
+        if self._subs["states"]:
+            self._emit_states()
+        if self._subs["activity"]:
+            self._emit_activity()
+
+    def _emit_states(self) -> None:
+        values, t_ns, reset = self._latest
         pos = [f(v) for f, v in zip(self._length_of, values)]
-        if states:
-            vel = []
-            for i, L in enumerate(pos):
-                t0 = self._last_t_ns[i]
-                vel.append(0.0 if t0 is None or t_ns == t0
-                           else (L - self._last_length[i]) / ((t_ns - t0) * 1e-9))
-            msg = self._msg
-            msg.header.stamp = stamp(t_ns)
-            msg.position = pos
-            msg.velocity = vel
-            msg.effort = [float(v[i]) for v, i in zip(values, self._force_index)]
-            self._pub.publish(msg)
-        for i, L in enumerate(pos):
-            self._last_length[i], self._last_t_ns[i] = L, t_ns
-        if activity:
-            msg = self._activity
-            msg.header.stamp = stamp(t_ns)
-            msg.position = [float(v[j]) for v, idx in zip(values, self._activity_index)
-                            for j in idx]
-            self._pub_activity.publish(msg)
+        if self._prev is None:
+            vel = [0.0] * len(pos)
+        else:
+            prev_values, t0, _ = self._prev
+            dt = (t_ns - t0) * 1e-9
+            vel = [0.0 if i in reset or dt <= 0 else (L - f(pv)) / dt
+                   for i, (L, f, pv) in enumerate(zip(pos, self._length_of, prev_values))]
+        msg = self._msg
+        msg.header.stamp = stamp(t_ns)
+        msg.position = pos
+        msg.velocity = vel
+        msg.effort = [float(v[i]) for v, i in zip(values, self._force_index)]
+        self._pub.publish(msg)
+
+    def _emit_activity(self) -> None:
+        values, t_ns, _ = self._latest
+        msg = self._activity
+        msg.header.stamp = stamp(t_ns)
+        msg.position = [float(v[j]) for v, idx in zip(values, self._activity_index)
+                        for j in idx]
+        self._pub_activity.publish(msg)
+
+    def _matched(self, key: str):
+        def cb(info: Any) -> None:
+            with self._lock:  # between ticks
+                self._subs[key] = info.current_count
+                # a new subscriber gets the latest state at once (a lockstep peer such as
+                # body_node waits for the state of the tick it caused, which may have run
+                # before this event was handled)
+                if info.current_count_change > 0 and self._latest is not None:
+                    (self._emit_states if key == "states" else self._emit_activity)()
+        return cb
 
 
 class ArrayCommands:

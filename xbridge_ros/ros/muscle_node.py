@@ -278,7 +278,7 @@ class MuscleNode(Node):
         self._recount, self._subscribed = 0, []
         self._state_out = MuscleStateOutputs(
             self, loop, [m.name or self.get_name() for m in loop.muscles], qos,
-            QoSOverridingOptions.with_default_policies())
+            QoSOverridingOptions.with_default_policies(), lock=self._lock)
         self._array_cmds = ArrayCommands(self, loop, cmd_qos,
                                          QoSOverridingOptions.with_default_policies())
         try:
