@@ -143,7 +143,8 @@ class FitSpec:
         return self.base.replace(**self.values(z))
 
 
-def _num(where: str, value: Any) -> float:
+def number(where: str, value: Any, positive: bool = False) -> float:
+    """A spec value as a finite float (``positive``: also > 0); FitError naming ``where``."""
     if isinstance(value, str):  # YAML 1.1 reads 5.0e15 (no sign) as a string
         try:
             value = float(value)
@@ -154,6 +155,8 @@ def _num(where: str, value: Any) -> float:
     v = float(value)
     if not math.isfinite(v):
         raise FitError(f"{where}: {value!r} is not finite")
+    if positive and v <= 0:
+        raise FitError(f"{where}: {value!r} must be > 0")
     return v
 
 
@@ -186,8 +189,8 @@ def parse_parameter(where: str, name: str, data: Any,
     for key in ("min", "max"):
         if key not in d:
             raise FitError(f"{where}: needs '{key}' (a bound)")
-    lo, hi = _num(f"{where}.min", d["min"]), _num(f"{where}.max", d["max"])
-    start = _num(f"{where}.start", d["start"]) if "start" in d else float(getattr(base, name))
+    lo, hi = number(f"{where}.min", d["min"]), number(f"{where}.max", d["max"])
+    start = number(f"{where}.start", d["start"]) if "start" in d else float(getattr(base, name))
     log = d.get("log", False)
     if not isinstance(log, bool):
         raise FitError(f"{where}.log: {log!r} is not true or false")
@@ -217,7 +220,7 @@ def _options(where: str, data: Any, cls: type) -> Any:
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise FitError(f"{where}.{f.name}: {v!r} must be a whole number >= 1")
         elif isinstance(default, float):
-            v = _num(f"{where}.{f.name}", v)
+            v = number(f"{where}.{f.name}", v)
             if v <= 0 and f.name != "recombination":
                 raise FitError(f"{where}.{f.name}: {v!r} must be > 0")
         elif isinstance(default, tuple):
@@ -225,7 +228,7 @@ def _options(where: str, data: Any, cls: type) -> Any:
                 v = (float(v), float(v))
             if not (isinstance(v, (list, tuple)) and len(v) == 2):
                 raise FitError(f"{where}.{f.name}: {v!r} must be a number or [lo, hi]")
-            v = tuple(_num(f"{where}.{f.name}", x) for x in v)
+            v = tuple(number(f"{where}.{f.name}", x) for x in v)
         elif isinstance(default, str):
             if not isinstance(v, str):
                 raise FitError(f"{where}.{f.name}: {v!r} is not a string")
@@ -257,7 +260,7 @@ def spec_from_dict(data: Any, source: str = "<dict>",
             base = HalfSarcomereParams.from_dict(_mapping(f"{where}: base", base_raw))
     except ParameterError as exc:
         raise FitError(f"{where}: base: {exc}") from None
-    dt = _num(f"{where}: dt_s", d.get("dt_s", 1e-3))
+    dt = number(f"{where}: dt_s", d.get("dt_s", 1e-3))
     if not 0 < dt <= 0.1:
         raise FitError(f"{where}: dt_s={dt!r} must be in (0, 0.1] s")
     praw = _mapping(f"{where}: parameters", d.get("parameters"))
@@ -300,11 +303,11 @@ def spec_from_dict(data: Any, source: str = "<dict>",
 def _dt_check(where: str, data: Any, dt: float, targets: tuple[Any, ...]) -> DtCheck:
     c = _mapping(where, data)
     _check_keys(where, c, ("dt_s", "tolerance", "weight", "targets"))
-    fine = _num(f"{where}.dt_s", c.get("dt_s"))
+    fine = number(f"{where}.dt_s", c.get("dt_s"))
     if not 0 < fine < dt:
         raise FitError(f"{where}.dt_s={fine!r} must be > 0 and below the spec's dt_s={dt!r}")
-    tol = _num(f"{where}.tolerance", c.get("tolerance", 0.02))
-    w = _num(f"{where}.weight", c.get("weight", 1.0))
+    tol = number(f"{where}.tolerance", c.get("tolerance", 0.02))
+    w = number(f"{where}.weight", c.get("weight", 1.0))
     if tol <= 0 or w <= 0:
         raise FitError(f"{where}: tolerance and weight must be > 0")
     curve = [t.name for t in targets if t.kind in ("force_length", "force_velocity")]

@@ -64,6 +64,7 @@ import numpy as np
 from ..core.hill import HillMuscle
 from ..core.params import HalfSarcomereParams
 from .errors import FitError
+from .spec import number
 
 #: Fewest data points a target may have.
 MIN_POINTS = 3
@@ -229,26 +230,10 @@ class SeriesTarget(Target):
 
 
 # ---------------------------------------------------------------------- parsing
-def _num(where: str, value: Any, positive: bool = False) -> float:
-    if isinstance(value, str):  # YAML 1.1 reads 5.0e15 (no sign) as a string
-        try:
-            value = float(value)
-        except ValueError:
-            pass
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise FitError(f"{where}: {value!r} is not a number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise FitError(f"{where}: {value!r} is not finite")
-    if positive and v <= 0:
-        raise FitError(f"{where}: {value!r} must be > 0")
-    return v
-
-
 def _numbers(where: str, values: Any) -> np.ndarray:
     if not isinstance(values, (list, tuple)):
         raise FitError(f"{where}: expected a list of numbers")
-    arr = np.array([_num(f"{where}[{i}]", v) if v is not None else math.nan
+    arr = np.array([number(f"{where}[{i}]", v) if v is not None else math.nan
                     for i, v in enumerate(values)], dtype=float)
     return arr
 
@@ -293,7 +278,7 @@ def parse_target(where: str, data: Any, base_dir: Path) -> Target:
     name = data.get("name", f"{kind}")
     if not isinstance(name, str) or not name:
         raise FitError(f"{where}: name must be a non-empty string")
-    weight = _num(f"{where}.weight", data.get("weight", 1.0), positive=True)
+    weight = number(f"{where}.weight", data.get("weight", 1.0), positive=True)
     where = f"{where} ({name})"
     if kind in ("force_length", "force_velocity"):
         return _parse_curve(where, kind, name, weight, data)
@@ -323,7 +308,7 @@ def _parse_curve(where: str, kind: str, name: str, weight: float, d: dict) -> Ta
         if nz not in ("isometric", "none"):
             raise FitError(f"{where}.normalize: {nz!r} is not isometric or none")
         normalize = nz == "isometric"
-    L0 = _num(f"{where}.L0_nm", d.get("L0_nm", 1160.0), positive=True)
+    L0 = number(f"{where}.L0_nm", d.get("L0_nm", 1160.0), positive=True)
     if source is not None:
         if source != "degroote_fregly":
             raise FitError(f"{where}.source: {source!r} is not degroote_fregly")
@@ -331,7 +316,7 @@ def _parse_curve(where: str, kind: str, name: str, weight: float, d: dict) -> Ta
             x = _numbers(f"{where}.lengths_nm", d.get(
                 "lengths_nm", [700, 800, 900, 1000, 1100, 1160, 1250, 1350, 1450, 1550,
                                1650, 1750]))
-            sigma = _num(f"{where}.sigma_max_N_per_m2", d.get("sigma_max_N_per_m2", 1.62e5),
+            sigma = number(f"{where}.sigma_max_N_per_m2", d.get("sigma_max_N_per_m2", 1.62e5),
                          positive=True)
             hill = HillMuscle(L0_nm=L0, sigma_max_N_per_m2=sigma)
             _check_data(where, x, x)
@@ -341,7 +326,7 @@ def _parse_curve(where: str, kind: str, name: str, weight: float, d: dict) -> Ta
             if not normalize:
                 y = y * sigma
         else:
-            vmax = _num(f"{where}.v_max_L0_per_s", d.get("v_max_L0_per_s", 10.0),
+            vmax = number(f"{where}.v_max_L0_per_s", d.get("v_max_L0_per_s", 10.0),
                         positive=True)
             x = _numbers(f"{where}.velocities_L0_per_s", d.get(
                 "velocities_L0_per_s", list(np.round(np.linspace(0, 1, 11) * vmax, 6))))
@@ -352,9 +337,9 @@ def _parse_curve(where: str, kind: str, name: str, weight: float, d: dict) -> Ta
         x, y = _points(f"{where}.points", d["points"])
     _check_data(where, x, y)
     scale = d.get("scale")
-    scale = _num(f"{where}.scale", scale, positive=True) if scale is not None else (
+    scale = number(f"{where}.scale", scale, positive=True) if scale is not None else (
         1.0 if normalize else float(np.max(np.abs(y))) or 1.0)
-    f_act = _num(f"{where}.f_act", d.get("f_act", 1.0))
+    f_act = number(f"{where}.f_act", d.get("f_act", 1.0))
     if not 0 < f_act <= 1:
         raise FitError(f"{where}.f_act: {f_act!r} must be in (0, 1]")
     if fl:
@@ -364,16 +349,16 @@ def _parse_curve(where: str, kind: str, name: str, weight: float, d: dict) -> Ta
             name=name, kind=kind, weight=weight, x=x, data=y, scale=scale,
             x_label="half-sarcomere length (nm)",
             y_label="F / F_iso(L0)" if normalize else "stress (N m^-2)", f_act=f_act,
-            settle_s=_num(f"{where}.settle_s", d.get("settle_s", 0.3), positive=True),
+            settle_s=number(f"{where}.settle_s", d.get("settle_s", 0.3), positive=True),
             normalize=normalize)
     t = ForceVelocityTarget(
         name=name, kind=kind, weight=weight, x=x, data=y, scale=scale,
         x_label="shortening velocity (L0/s)", y_label="F / F_iso", f_act=f_act,
-        settle_s=_num(f"{where}.settle_s", d.get("settle_s", 0.1), positive=True),
-        ramp_nm=_num(f"{where}.ramp_nm", d.get("ramp_nm", 100.0), positive=True),
-        max_ramp_s=_num(f"{where}.max_ramp_s", d.get("max_ramp_s", 0.1), positive=True),
-        min_ramp_s=_num(f"{where}.min_ramp_s", d.get("min_ramp_s", 0.01), positive=True),
-        read_length_nm=_num(f"{where}.read_length_nm", d.get("read_length_nm", 0.0)))
+        settle_s=number(f"{where}.settle_s", d.get("settle_s", 0.1), positive=True),
+        ramp_nm=number(f"{where}.ramp_nm", d.get("ramp_nm", 100.0), positive=True),
+        max_ramp_s=number(f"{where}.max_ramp_s", d.get("max_ramp_s", 0.1), positive=True),
+        min_ramp_s=number(f"{where}.min_ramp_s", d.get("min_ramp_s", 0.01), positive=True),
+        read_length_nm=number(f"{where}.read_length_nm", d.get("read_length_nm", 0.0)))
     if t.min_ramp_s > t.max_ramp_s:
         raise FitError(f"{where}: min_ramp_s must not exceed max_ramp_s")
     return t
@@ -450,7 +435,7 @@ def _parse_series(where: str, kind: str, name: str, weight: float, d: dict,
 
 def _scale(where: str, d: dict, F: np.ndarray) -> float:
     if d.get("scale") is not None:
-        return _num(f"{where}.scale", d["scale"], positive=True)
+        return number(f"{where}.scale", d["scale"], positive=True)
     return float(np.max(np.abs(F))) or 1.0
 
 
