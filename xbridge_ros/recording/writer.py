@@ -254,30 +254,20 @@ class RecordingWriter:
         """Write one message: ``value`` is a float (Float64), bool (Bool) or float sequence /
         numpy array (Float64MultiArray). ``log_time_ns``/``publish_time_ns`` are integer ns
         (publish time defaults to the log time)."""
-        with self._lock:
-            if self._busy:  # re-entered, e.g. from a signal handler interrupting a call
-                self.messages_dropped += 1
-                return
-            self._busy = True
-            try:
-                if self._state is not _OPEN:
-                    self.messages_dropped += 1
-                    return
-                try:
-                    self._write_locked(topic, log_time_ns, value, publish_time_ns)
-                    if self._clock() >= self._next_flush:
-                        self._flush_locked()
-                except OSError as exc:
-                    self._io_failed(exc)
-            finally:
-                self._end_call()
+        self._write_pairs(log_time_ns, ((topic, value),), publish_time_ns)
 
     def write_many(
         self, log_time_ns: int, items: Mapping[str, Any] | Iterable[tuple[str, Any]]
     ) -> None:
         """Write several messages sharing one log time in ns, e.g. the topics of one tick:
         ``items`` is ``{topic: value}`` or an iterable of ``(topic, value)`` pairs."""
-        pairs = items.items() if isinstance(items, Mapping) else items
+        self._write_pairs(log_time_ns, items.items() if isinstance(items, Mapping) else items,
+                          None)
+
+    def _write_pairs(self, log_time_ns: int, pairs: Iterable[tuple[str, Any]],
+                     publish_time_ns: int | None) -> None:
+        """:meth:`write` and :meth:`write_many`: the messages of one log time, under the
+        lock; dropped (counted) when re-entered or closed; an OSError stops the file."""
         with self._lock:
             if self._busy:  # re-entered, e.g. from a signal handler interrupting a call
                 self.messages_dropped += sum(1 for _ in pairs)
@@ -289,7 +279,7 @@ class RecordingWriter:
                     return
                 try:
                     for topic, value in pairs:
-                        self._write_locked(topic, log_time_ns, value, None)
+                        self._write_locked(topic, log_time_ns, value, publish_time_ns)
                     if self._clock() >= self._next_flush:
                         self._flush_locked()
                 except OSError as exc:
