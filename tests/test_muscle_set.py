@@ -267,3 +267,110 @@ def test_recorded_command_channels_carry_their_publishers_qos(ros_context, spinn
     node.close()
     spinner.executor.remove_node(node)
     node.destroy_node()
+
+
+def _plain_set(n=4):
+    from xbridge_ros.ros.muscle_parameters import MUSCLE_PARAMETERS
+    v = {k: s.default for k, s in MUSCLE_PARAMETERS.items()}
+    names = [f"p{i}" for i in range(n)]
+    v.update(dt_s=DT, publish_rate_hz=1.0 / DT, muscles=names)
+    muscles = {}
+    for i, m in enumerate(names):
+        muscles[m] = dict(v, initial_length_nm=1100.0 + 20 * i,
+                          cross_section_area_m2=1e-4 * (i % 2))
+    return build_loop(v, sim_time=True, muscles=muscles)
+
+
+def test_held_command_arrays_give_the_ticks_of_the_snapshots():
+    """A set of plain muscles takes its held commands as arrays when it neither records
+    nor has stamped commands; every change of a held value (set, reset of one muscle,
+    reset of all) must reach the next tick exactly as the per-muscle snapshot does."""
+    import numpy as np
+
+    from xbridge_ros.runtime.loop import output_column
+    fast, snap = _plain_set(), _plain_set()
+    assert fast._array_commands
+    changes = {3: [(0, "activation", 0.7)], 5: [(2, "length_cmd", 1050.0)],
+               8: [(1, "activation", 0.0), (3, "length_cmd", 1250.0)],
+               12: [("reset", 2)], 15: [("reset_all", None)], 17: [(0, "activation", 1.0)]}
+    ran = 0
+    for k in range(1, 21):
+        for change in changes.get(k, []):
+            for loop in (fast, snap):
+                if change[0] == "reset":
+                    loop.reset_muscle(f"p{change[1]}")
+                elif change[0] == "reset_all":
+                    loop.reset(k * 10**6)
+                else:
+                    loop.muscles[change[0]].commands.set(change[1], change[2])
+        a = fast.tick(lambda k=k: k * 2 * 10**6)
+        b = snap.tick(lambda k=k: k * 2 * 10**6, record=True)
+        assert a.steps == b.steps
+        if not b.steps:  # the ticks that anchor the schedule (start, after reset)
+            continue
+        ran += 1
+        assert b.record is not None and a.record is None
+        assert tuple(a.values) == tuple(b.values), k
+        keys = [m.output_keys for m in fast.muscles]
+        for j, key in enumerate(keys[0]):
+            col = output_column(a.values, keys, key)
+            assert np.array_equal(col, [float(row[j]) for row in b.values])
+    assert ran == 19  # all but the first tick, which anchors the schedule
+
+
+def test_joint_state_bytes_decode_to_the_message():
+    import_ros()
+    import numpy as np
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+
+    from xbridge_ros.recording.cdr import JointStateEncoder
+    rng = np.random.default_rng(3)
+    for names, sizes in [(["a"], (1, 1, 1)), (["m0", "m1", "muscle_b"], (3, 3, 3)),
+                         (["x/ia_rate", "x/slack", "y"], (3, 0, 0)), ([], (0, 0, 0)),
+                         (["abc"] * 5, (5, 0, 2))]:
+        enc = JointStateEncoder(names, sizes)
+        p, v, f = (rng.random(n) for n in sizes)
+        t_ns = 1_234_567_891_234
+        data = enc.encode(t_ns, p, v, f)
+        msg = deserialize_message(data, JointState)
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1234, 567_891_234)
+        assert list(msg.name) == names and msg.header.frame_id == ""
+        assert list(msg.position) == list(p) and list(msg.velocity) == list(v)
+        assert list(msg.effort) == list(f)
+        ref = JointState(name=names, position=list(p), velocity=list(v), effort=list(f))
+        ref.header.stamp = msg.header.stamp
+        ref_data = serialize_message(ref)  # the same bytes but padding and trailing slack
+        pad = _padding_mask(names, sizes, len(data))
+        assert all(a == b for a, b, is_pad in zip(data, ref_data, pad) if not is_pad)
+        assert len(ref_data) >= len(data)
+
+
+def _padding_mask(names, sizes, size):
+    """Which bytes of an encoded JointState are alignment padding."""
+    mask, pos = [False] * size, 4
+
+    def align(k):
+        nonlocal pos
+        while (pos - 4) % k:
+            mask[pos] = True
+            pos += 1
+
+    def advance(n):
+        nonlocal pos
+        pos += n
+    advance(8)
+    for text in [""] + list(names):
+        align(4)
+        advance(4 + len(text) + 1)
+        if text == "":  # the count of names follows the frame_id
+            align(4)
+            advance(4)
+    for n in sizes:
+        align(4)
+        advance(4)
+        if n:
+            align(8)
+            advance(8 * n)
+    assert pos == size
+    return mask

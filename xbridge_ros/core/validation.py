@@ -104,6 +104,8 @@ def vector(value: Any, name: str, n: int, what: str = "cells") -> np.ndarray:
 
 def check_fractions(v: np.ndarray, name: str, what: str = "cell") -> None:
     """Every value of a (N,) array a finite fraction in [0, 1]."""
+    if v.size and v.min() >= 0.0 and v.max() <= 1.0:  # the common case: two reductions
+        return                                        # (a NaN fails both comparisons)
     bad = ~((v >= 0.0) & (v <= 1.0))  # also catches NaN
     if np.any(bad):
         i = int(np.argmax(bad))
@@ -113,6 +115,8 @@ def check_fractions(v: np.ndarray, name: str, what: str = "cell") -> None:
 
 def check_lengths(v: np.ndarray, name: str, unit: str = "nm") -> None:
     """Every value of a (N,) array a finite length > 0."""
+    if v.size and v.min() > 0 and v.max() < math.inf:  # the common case (NaN fails both)
+        return
     bad = ~(np.isfinite(v) & (v > 0))
     if np.any(bad):
         i = int(np.argmax(bad))

@@ -1,5 +1,6 @@
 """CDR encoding and decoding of the recorded message types (std_msgs Float64, Bool,
-Float64MultiArray), byte-identical to what rclpy publishes."""
+Float64MultiArray), byte-identical to what rclpy publishes, and :class:`JointStateEncoder`
+(sensor_msgs/JointState with fixed names, which muscle_node publishes as bytes)."""
 
 from __future__ import annotations
 
@@ -54,6 +55,68 @@ def encode_float64_multi_array(values: Sequence[float] | np.ndarray) -> bytes:
     if not n:
         return _F64MA_EMPTY
     return _F64MA_HEAD.pack(_CDR_LE, 0, 0, n, 0) + struct.pack(f"<{n}d", *values)
+
+
+class JointStateEncoder:
+    """The CDR bytes of ``sensor_msgs/msg/JointState`` messages whose names and array
+    sizes stay fixed: the layout is laid out once, each message writes the stamp and the
+    values into it (the layout of rclpy's serialization of the same message, with zeros
+    for the padding bytes, which Fast-CDR leaves uninitialised, and without the slack
+    bytes it may leave at the end; a test decodes it with rclpy). Publishing these bytes
+    spares rclpy's conversion of every name and value of a message per publish (for
+    hundreds of muscles, most of a tick's cost).
+
+    Args:
+        names: the ``name`` entries.
+        sizes: the lengths of ``position``, ``velocity`` and ``effort``.
+        frame_id: ``header.frame_id``.
+    """
+
+    def __init__(self, names: Sequence[str], sizes: tuple[int, int, int],
+                 frame_id: str = "") -> None:
+        buf = bytearray(_CDR_LE.to_bytes(4, "little"))
+
+        def align(k: int) -> None:  # relative to the payload start (after the 4 bytes)
+            buf.extend(bytes(-(len(buf) - 4) % k))
+
+        def uint32(v: int) -> None:
+            align(4)
+            buf.extend(struct.pack("<I", v))
+
+        def string(text: str) -> None:
+            b = text.encode("utf-8")
+            uint32(len(b) + 1)
+            buf.extend(b + b"\0")
+
+        self._stamp_at = len(buf)
+        buf.extend(bytes(8))  # builtin_interfaces/Time: int32 sec, uint32 nanosec
+        string(frame_id)
+        uint32(len(names))
+        for name in names:
+            string(name)
+        offsets = []
+        for n in sizes:
+            uint32(n)
+            if n:  # no padding before an empty sequence's (absent) elements
+                align(8)
+            offsets.append(len(buf))
+            buf.extend(bytes(8 * n))
+        self._buf = buf
+        self._stamp = struct.Struct("<iI")
+        #: Writable float64 views of position, velocity and effort in the layout.
+        self.arrays = tuple(np.frombuffer(buf, dtype="<f8", count=n, offset=o)
+                            for n, o in zip(sizes, offsets))
+
+    def encode(self, t_ns: int, position: Any = None, velocity: Any = None,
+               effort: Any = None) -> bytes:
+        """The bytes of a message stamped ``t_ns`` (ns) with these values (arrays or
+        sequences of the fixed sizes; None: keep what :attr:`arrays` hold)."""
+        self._stamp.pack_into(self._buf, self._stamp_at, t_ns // 1_000_000_000,
+                              t_ns % 1_000_000_000)
+        for view, values in zip(self.arrays, (position, velocity, effort)):
+            if values is not None:
+                view[:] = values
+        return bytes(self._buf)
 
 
 def _endian(data: bytes) -> str:

@@ -32,13 +32,15 @@ import threading
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from builtin_interfaces.msg import Time
 from rclpy.event_handler import PublisherEventCallbacks
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from ..recording.cdr import JointStateEncoder
 from ..runtime.commands import CommandRejected
-from ..runtime.loop import MuscleLoop
+from ..runtime.loop import MuscleLoop, output_column
 from ..runtime.throttle import ThrottledReporter
 
 #: Array command topic -> the per-muscle command key it sets.
@@ -49,7 +51,7 @@ WARN_INTERVAL_S = 1.0
 
 
 def stamp(t_ns: int) -> Time:
-    """A builtin_interfaces/Time of a clock time in ns."""
+    """A builtin_interfaces/Time of a clock time in ns (for messages built as objects)."""
     return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
 
 
@@ -62,6 +64,10 @@ class MuscleStateOutputs:
         labels: the name of each muscle in the messages.
         qos: their QoS profile.
         overrides: rclpy QoSOverridingOptions for both publishers (or None).
+
+    The values are taken as arrays over the muscles (:func:`output_column`) and the
+    messages published as CDR bytes laid out once (:class:`JointStateEncoder`): a tick's
+    cost stays far below one of rclpy's message conversions per muscle.
     """
 
     def __init__(self, node: Any, loop: MuscleLoop, labels: Sequence[str], qos: Any,
@@ -77,37 +83,37 @@ class MuscleStateOutputs:
         self._pub_activity = node.create_publisher(
             JointState, "muscle_activity", qos, qos_overriding_options=overrides,
             event_callbacks=PublisherEventCallbacks(matched=self._matched("activity")))
-        self._msg = JointState(name=list(labels))
-        self._activity = JointState()
-        # per muscle: how to get its SI length, and where its activity values are
-        self._length_of = []
-        names, self._activity_index = [], []
-        for label, m in zip(labels, loop.muscles):
-            keys = m.output_keys
-            if m.config.mode == "mtu":
-                fi, ti = keys.index("fiber_length"), keys.index("tendon_length")
-                self._length_of.append(lambda v, fi=fi, ti=ti: v[fi] + v[ti])
-            else:
-                scale = m.config.n_half_sarcomeres_in_series * 1e-9
-                hi = keys.index("hs_length")
-                self._length_of.append(lambda v, hi=hi, scale=scale: v[hi] * scale)
-            idx = [keys.index("bound_fraction"), keys.index("slack")]
-            names += [f"{label}/bound_fraction", f"{label}/slack"]
-            if "spindle/ia_rate" in keys:
-                idx += [keys.index("spindle/ia_rate"), keys.index("spindle/ii_rate")]
-                names += [f"{label}/ia_rate", f"{label}/ii_rate"]
-            self._activity_index.append(idx)
-        self._activity.name = names
-        self._force_index = [m.output_keys.index("force") for m in loop.muscles]
-        # the last two ticks' (outputs, stamp ns, muscles reset before it): the velocity is
-        # taken between them only when a state is published
-        self._prev: tuple | None = None
-        self._latest: tuple | None = None
+        muscles = loop.muscles
+        n = len(muscles)
+        self._keys = tuple(m.output_keys for m in muscles)
+        # SI length: fibre (n_hs x hs_length) in length and force mode, fibre + tendon in mtu
+        self._mtu = np.array([m.config.mode == "mtu" for m in muscles])
+        self._scale = np.array([m.config.n_half_sarcomeres_in_series * 1e-9 for m in muscles])
+        # muscle_activity: per output key, (positions in the message, muscle indices)
+        names: list[str] = []
+        slots: dict[str, tuple[list[int], list[int]]] = {}
+        for i, (label, keys) in enumerate(zip(labels, self._keys)):
+            for key, entry in (("bound_fraction", "bound_fraction"), ("slack", "slack"),
+                               ("spindle/ia_rate", "ia_rate"), ("spindle/ii_rate", "ii_rate")):
+                if key in keys:
+                    dest, src = slots.setdefault(key, ([], []))
+                    dest.append(len(names))
+                    src.append(i)
+                    names.append(f"{label}/{entry}")
+        self._slots = {k: (np.array(d, dtype=np.intp), np.array(m, dtype=np.intp))
+                       for k, (d, m) in slots.items()}
+        self._states = JointStateEncoder(list(labels), (n, n, n))
+        self._activity = JointStateEncoder(names, (len(names), 0, 0))
+        self._force_key = "force"
+        # the last two ticks' [outputs, stamp ns, muscles reset before it, lengths or None]:
+        # the velocity is taken between them only when a state is published
+        self._prev: list | None = None
+        self._latest: list | None = None
         self._reset: set[int] = set()
 
     def forget(self, index: int | None = None) -> None:
         """After a reset: the next velocity of that muscle (None: of every muscle) is 0."""
-        self._reset.update(range(len(self._force_index)) if index is None else (index,))
+        self._reset.update(range(len(self._keys)) if index is None else (index,))
 
     def publish(self, values: Sequence[Sequence[Any]]) -> None:
         """Publish the outputs of a tick (per muscle, in its output keys' order)."""
@@ -116,36 +122,43 @@ class MuscleStateOutputs:
             return
         reset = frozenset(self._reset) if self._reset else frozenset()
         self._reset.clear()
-        self._prev, self._latest = self._latest, (values, t_ns, reset)
+        self._prev, self._latest = self._latest, [values, t_ns, reset, None]
         if self._subs["states"]:
             self._emit_states()
         if self._subs["activity"]:
             self._emit_activity()
 
+    def _lengths(self, entry: list) -> np.ndarray:
+        """The SI lengths of a [values, t, reset, lengths] entry (computed once)."""
+        if entry[3] is None:
+            values, keys = entry[0], self._keys
+            length = output_column(values, keys, "hs_length") * self._scale
+            if self._mtu.any():
+                mtu = self._mtu
+                length[mtu] = (output_column(values, keys, "fiber_length")
+                               + output_column(values, keys, "tendon_length"))[mtu]
+            entry[3] = length
+        return entry[3]
+
     def _emit_states(self) -> None:
-        values, t_ns, reset = self._latest
-        pos = [f(v) for f, v in zip(self._length_of, values)]
-        if self._prev is None:
-            vel = [0.0] * len(pos)
+        latest = self._latest
+        values, t_ns, reset = latest[0], latest[1], latest[2]
+        pos = self._lengths(latest)
+        if self._prev is None or (dt := (t_ns - self._prev[1]) * 1e-9) <= 0:
+            vel = np.zeros(len(pos))
         else:
-            prev_values, t0, _ = self._prev
-            dt = (t_ns - t0) * 1e-9
-            vel = [0.0 if i in reset or dt <= 0 else (L - f(pv)) / dt
-                   for i, (L, f, pv) in enumerate(zip(pos, self._length_of, prev_values))]
-        msg = self._msg
-        msg.header.stamp = stamp(t_ns)
-        msg.position = pos
-        msg.velocity = vel
-        msg.effort = [float(v[i]) for v, i in zip(values, self._force_index)]
-        self._pub.publish(msg)
+            vel = (pos - self._lengths(self._prev)) / dt
+            if reset:
+                vel[list(reset)] = 0.0
+        force = output_column(values, self._keys, self._force_key)
+        self._pub.publish(self._states.encode(t_ns, pos, vel, force))
 
     def _emit_activity(self) -> None:
-        values, t_ns, _ = self._latest
-        msg = self._activity
-        msg.header.stamp = stamp(t_ns)
-        msg.position = [float(v[j]) for v, idx in zip(values, self._activity_index)
-                        for j in idx]
-        self._pub_activity.publish(msg)
+        values, t_ns = self._latest[0], self._latest[1]
+        out = self._activity.arrays[0]
+        for key, (dest, src) in self._slots.items():
+            out[dest] = output_column(values, self._keys, key)[src]
+        self._pub_activity.publish(self._activity.encode(t_ns))
 
     def _matched(self, key: str):
         def cb(info: Any) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 
 class CommandRejected(ValueError):
@@ -53,6 +54,7 @@ class CommandSet:
         self._specs = {s.topic: s for s in specs}
         self.rejected_total = 0
         self.values: dict[str, float] = {}
+        self._watchers: list[tuple[set, Any]] = []
         for s in self._specs.values():
             self.values[s.name] = self.check(s.topic, s.initial)
 
@@ -94,6 +96,8 @@ class CommandSet:
             self.rejected_total += 1
             raise
         self.values[self._specs[topic].name] = v
+        for changed, key in self._watchers:
+            changed.add(key)
         return v
 
     def hold(self, name: str, value: float) -> None:
@@ -102,11 +106,21 @@ class CommandSet:
         if name not in self.values:
             raise KeyError(f"no command {name!r} (commands: {', '.join(self.values)})")
         self.values[name] = value
+        for changed, key in self._watchers:
+            changed.add(key)
 
     def reset(self) -> None:
         """Back to the initial values."""
         for s in self._specs.values():
             self.values[s.name] = s.initial
+        for changed, key in self._watchers:
+            changed.add(key)
+
+    def watch(self, changed: set, key: Any) -> None:
+        """Add ``key`` to the set ``changed`` whenever a held value changes (after the
+        value is stored): a reader that pops keys from it and then reads :attr:`values`
+        sees every change, without copying unchanged sets (many muscles per tick)."""
+        self._watchers.append((changed, key))
 
     def snapshot(self) -> dict[str, float]:
         """Driver command name -> value held now (what the next tick's steps all use)."""

@@ -215,6 +215,74 @@ class _DriverSteps:
         return self.driver.model.backend
 
 
+class SetOutputs(Sequence):
+    """The outputs of one tick of a set of muscles: a sequence with, per muscle, a tuple
+    in its output keys' order (built on first use), and :meth:`column` for one output of
+    every muscle as an array (what the stamped messages need, without the tuples).
+
+    Args:
+        keys: per muscle, its output keys.
+        plain: the indices of the muscles stepped as one batch.
+        columns: output key -> array over the batch's muscles (BASE_OUTPUTS).
+        singles: index -> outputs tuple of every other muscle.
+    """
+
+    __slots__ = ("_keys", "_plain", "_cols", "_singles", "_rows")
+
+    def __init__(self, keys: Sequence[tuple[str, ...]], plain: np.ndarray,
+                 columns: Mapping[str, np.ndarray], singles: Mapping[int, tuple]) -> None:
+        self._keys, self._plain, self._cols, self._singles = keys, plain, columns, singles
+        self._rows: tuple[tuple, ...] | None = None
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    def __getitem__(self, i: Any) -> Any:
+        return self.rows()[i]
+
+    def __eq__(self, other: object) -> bool:
+        return tuple(self) == (tuple(other) if isinstance(other, Sequence) else other)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def rows(self) -> tuple[tuple, ...]:
+        """Per muscle, its outputs in its output keys' order."""
+        if self._rows is None:
+            out: list[tuple] = [()] * len(self._keys)
+            if self._cols:
+                c = self._cols
+                for i, row in zip(self._plain.tolist(), zip(
+                        c["force"].tolist(), c["bound_fraction"].tolist(),
+                        c["slack"].tolist(), c["hs_length"].tolist())):
+                    out[i] = row
+            for i, row in self._singles.items():
+                out[i] = row
+            self._rows = tuple(out)
+        return self._rows
+
+    def column(self, key: str) -> np.ndarray:
+        """Output ``key`` of every muscle as float64 (NaN for a muscle without it)."""
+        out = np.full(len(self._keys), np.nan)
+        col = self._cols.get(key)
+        if col is not None:
+            out[self._plain] = col
+        for i, row in self._singles.items():
+            keys = self._keys[i]
+            if key in keys:
+                out[i] = row[keys.index(key)]
+        return out
+
+
+def output_column(values: Sequence[Sequence[Any]], keys: Sequence[tuple[str, ...]],
+                  key: str) -> np.ndarray:
+    """Output ``key`` of every muscle of a tick's values (a :class:`SetOutputs` or per
+    muscle tuples) as float64, NaN for a muscle without it."""
+    if isinstance(values, SetOutputs):
+        return values.column(key)
+    return np.array([float(v[k.index(key)]) if key in k else math.nan
+                     for v, k in zip(values, keys)])
+
+
 class _SetSteps:
     """Several muscles: the plain ones as one HalfSarcomereBatch, the others one driver
     each (all with the same dt, in the same tick)."""
@@ -241,16 +309,43 @@ class _SetSteps:
         self.refresh_areas()
         self._singles = {i: (_HalfSarcomereSteps if muscles[i].plain else _DriverSteps)(
             [muscles[i]]) for i in self.others}
+        # the batch's held commands as arrays, kept up to date by the command sets'
+        # watchers (a tick copies two arrays instead of a dict per muscle)
+        self._changed: set[int] = set()
+        self._fa = np.zeros(len(self.plain))
+        self._length = np.zeros(len(self.plain))
+        for j, i in enumerate(self.plain):
+            c = muscles[i].commands
+            if c is not None:
+                c.watch(self._changed, j)
+                self._changed.add(j)
+        self._keys = tuple(m.output_keys for m in muscles)
+        self._plain_index = np.array(self.plain, dtype=np.intp)
 
-    def run(self, dt: float, n: int, cmds: Sequence[Mapping[str, float]]
+    def held(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the batch's held activations and length commands (nm)."""
+        changed, muscles, plain = self._changed, self.muscles, self.plain
+        while changed:  # pop, then read: a value stored after the pop is read again later
+            j = changed.pop()
+            v = muscles[plain[j]].commands.values
+            self._fa[j] = v["activation"]
+            self._length[j] = v["length_cmd_nm"]
+        return self._fa.copy(), self._length.copy()
+
+    def run(self, dt: float, n: int, cmds: Sequence[Mapping[str, float]] | None,
+            held: tuple[np.ndarray, np.ndarray] | None = None
             ) -> tuple[Any, int, int, float]:
         """Returns ((the batch's last BatchStepResult or None, {index: single result}),
-        steps, unconverged, residual)."""
+        steps, unconverged, residual). ``cmds`` None: the batch's commands are ``held``
+        (from :meth:`held`; only when every muscle is in the batch)."""
         bad, residual = 0, math.nan
         r = None
         if self.batch is not None:
-            fa = np.array([cmds[i]["activation"] for i in self.plain])
-            length = np.array([cmds[i]["length_cmd_nm"] for i in self.plain])
+            if cmds is None:
+                fa, length = held
+            else:
+                fa = np.array([cmds[i]["activation"] for i in self.plain])
+                length = np.array([cmds[i]["length_cmd_nm"] for i in self.plain])
             step = self.batch.step
             for _ in range(n):
                 r = step(dt, fa, length)
@@ -267,18 +362,16 @@ class _SetSteps:
         return (None if self.batch is None else self.batch.last,
                 {i: s.last() for i, s in self._singles.items()})
 
-    def published(self, results: Any) -> tuple[tuple, ...]:
+    def published(self, results: Any) -> SetOutputs:
         batch, singles = results
-        out: list[tuple] = [()] * len(self.muscles)
-        if batch is not None:  # the plain muscles from the batch's arrays, as one would
+        cols = {}
+        if batch is not None:  # the plain muscles from the batch's arrays
             area = self._areas
-            force = np.where(area > 0, batch.force * area, batch.force).tolist()
-            for j, row in enumerate(zip(force, batch.f_bound.tolist(), batch.slack.tolist(),
-                                        batch.hs_length.tolist())):
-                out[self.plain[j]] = row
-        for i, r in singles.items():
-            out[i] = self._singles[i].published(r)[0]
-        return tuple(out)
+            cols = {"force": np.where(area > 0, batch.force * area, batch.force),
+                    "bound_fraction": batch.f_bound, "slack": batch.slack,
+                    "hs_length": batch.hs_length}
+        return SetOutputs(self._keys, self._plain_index, cols,
+                          {i: self._singles[i].published(r)[0] for i, r in singles.items()})
 
     def refresh_areas(self) -> None:
         """Take the plain muscles' areas again (after a change of ``Muscle.area_m2``)."""
@@ -377,6 +470,10 @@ class MuscleLoop:
         self._pending_muscle_resets: set[int] = set()
         #: Stamped commands waiting for their step (see :mod:`xbridge_ros.runtime.timed`).
         self.timed = TimedCommands()
+        # every muscle in one batch: a tick that neither records nor has stamped commands
+        # takes the held commands as arrays
+        self._array_commands = (isinstance(self._steps, _SetSteps) and not self._steps.others
+                                and self._steps.batch is not None)
 
     @classmethod
     def single(cls, driver: MuscleDriver, commands: CommandSet | None, dt_s: float, *,
@@ -434,13 +531,18 @@ class MuscleLoop:
                 later than its arrival).
             record: also build the tick's :class:`TickRecord` (for recorders).
         """
-        cmds = tuple(m.commands.snapshot() for m in self.muscles)
+        timed = self.timed.pending
+        held = None
+        if self._array_commands and not (record or timed):
+            cmds, held = None, self._steps.held()  # arrays, no dict per muscle
+        else:
+            cmds = tuple(m.commands.snapshot() for m in self.muscles)
         now_ns = clock_ns()
         plan = self.scheduler.plan(now_ns)
         n = plan.n_steps
         if n == 0:
             return TickResult(now_ns, plan, 0)
-        if self.timed.pending:  # stamped commands: runs of steps with equal commands
+        if timed:  # stamped commands: runs of steps with equal commands
             sched, dt = self.scheduler, self.dt_s
             c = sched.consumed
             ends = [sched.t0_ns + round((c - n + j) * dt * 1e9) for j in range(1, n + 1)]
@@ -453,7 +555,8 @@ class MuscleLoop:
         records: list[TickRecord] = []
         for k, (n_k, cmds_k) in enumerate(segments):
             try:
-                r, done_k, bad_k, residual = steps.run(self.dt_s, n_k, cmds_k)
+                r, done_k, bad_k, residual = (steps.run(self.dt_s, n_k, cmds_k) if held is None
+                                              else steps.run(self.dt_s, n_k, None, held))
             except ModelInputError as exc:
                 error = f"model step refused: {exc}"
                 break
