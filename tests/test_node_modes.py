@@ -52,7 +52,8 @@ def start(context, spinner, ns: str, commands, outputs, **params):
 
 def stop(spinner, node, probe) -> tuple[set[str], set[str]]:
     """Close and destroy the node; returns (subscribed, published) topic names."""
-    subs = {s.topic_name for s in node.subscriptions} - {"/clock", "/parameter_events"}
+    subs = {s.topic_name for s in (*node.subscriptions, *node.polled_subscriptions)} - {
+        "/clock", "/parameter_events"}
     pubs = {p.topic_name for p in node.publishers}
     node.close()
     spinner.executor.remove_node(node)

@@ -106,7 +106,7 @@ def test_in_process_recording_rosbags_and_bit_identical_replay(ros_context, spin
     tick(4)
     node.close()
     received = {k: list(v) for k, v in probe.data.items()}
-    sub_names = {s.topic_name for s in node.subscriptions}
+    sub_names = {s.topic_name for s in (*node.subscriptions, *node.polled_subscriptions)}
     pub_names = {p.topic_name for p in node.publishers}
     spinner.executor.remove_node(node)
     node.destroy_node()

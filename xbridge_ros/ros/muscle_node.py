@@ -63,6 +63,7 @@ from std_srvs.srv import Trigger
 from ..core.driver import DriverConfig, MuscleDriver
 from ..core.model import HalfSarcomere
 from ..recording import RecordingError
+from ..recording.cdr import decode_float64
 from ..runtime.commands import CommandRejected
 from ..runtime.loop import MuscleLoop
 from ..runtime.muscle_config import MuscleConfigError, build_loop, check_muscle_names
@@ -196,6 +197,8 @@ class MuscleNode(Node):
         #: Held by ticks, services, parameter changes and recorder writes (the tick
         #: thread and the executor's callbacks run concurrently).
         self._lock = threading.RLock()
+        #: Command subscriptions whose messages the ticks take (:meth:`take_commands`).
+        self._polled: list[Any] = []
         #: The exception that stopped the tick thread, or None.
         self.tick_error: BaseException | None = None
         try:
@@ -262,7 +265,7 @@ class MuscleNode(Node):
                 self._warn_cmd[(i, topic)] = ThrottledReporter(WARN_INTERVAL_S, log.warning)
                 self.subscribe_command(Float64, prefix + topic,
                                        self._command_callback(i, topic), cmd_qos,
-                                       cmd_overrides)
+                                       cmd_overrides, raw=True, polled=True)
         self._pubs = self._muscle_pubs[0]
         self._pub_keys = loop.output_keys
         #: the recorders' output keys of every muscle, in publishing order
@@ -403,12 +406,22 @@ class MuscleNode(Node):
         return ok, reason
 
     def subscribe_command(self, msg_type: Any, topic: str, callback: Any, qos: Any,
-                          overrides: Any = None) -> Any:
+                          overrides: Any = None, raw: bool = False,
+                          polled: bool = False) -> Any:
         """A command subscription that every publisher reaches: with the reliable default,
         the first best-effort publisher that cannot match it (an incompatible-QoS event)
         gets a best-effort twin subscription with the same callback (logged once; a
-        reliable publisher then delivers to both, which holding a value tolerates)."""
+        reliable publisher then delivers to both, which holding a value tolerates).
+        ``raw``: the callback takes the message's CDR bytes (no message object).
+        ``polled``: no executor takes its messages; each tick does (:meth:`take_commands`),
+        calling ``callback`` per message in arrival order."""
         twin: list[Any] = []
+
+        def create(profile: Any, **kw: Any) -> Any:
+            sub = self.create_subscription(msg_type, topic, callback, profile, raw=raw, **kw)
+            if polled:
+                self._poll(sub)
+            return sub
 
         def incompatible(info: Any) -> None:
             if twin or info.last_policy_kind != QoSPolicyKind.RELIABILITY:
@@ -416,23 +429,59 @@ class MuscleNode(Node):
             be = QoSProfile(history=qos.history, depth=qos.depth,
                             reliability=ReliabilityPolicy.BEST_EFFORT,
                             durability=qos.durability)
-            twin.append(self.create_subscription(msg_type, topic, callback, be))
+            twin.append(create(be))
             self.get_logger().info(
                 f"a best-effort publisher on {self.resolve_topic_name(topic)} cannot reach "
                 f"the reliable command subscription; added a best-effort one for it")
 
         events = SubscriptionEventCallbacks(incompatible_qos=incompatible) \
             if qos.reliability == ReliabilityPolicy.RELIABLE else None
-        return self.create_subscription(msg_type, topic, callback, qos,
-                                        qos_overriding_options=overrides,
-                                        event_callbacks=events)
+        return create(qos, qos_overriding_options=overrides, event_callbacks=events)
+
+    def _poll(self, sub: Any) -> None:
+        """Take ``sub`` away from the executors (they list a node's ``_subscriptions``;
+        rclpy has no public polled subscription): the ticks take its messages. Called
+        before the node is spun, or from an executor callback (the executor lists the
+        entities again only after it returns). Its event handlers stay with the node."""
+        self._subscriptions.remove(sub)
+        self._polled.append(sub)
+
+    @property
+    def polled_subscriptions(self) -> tuple[Any, ...]:
+        """The command subscriptions the ticks take (not in :attr:`subscriptions`, which
+        the executors serve)."""
+        return tuple(self._polled)
+
+    def take_commands(self) -> int:
+        """Take every message waiting on the polled command subscriptions and hand each to
+        its callback (per topic in arrival order); the ticks call it before the model
+        steps, so that a tick uses every command that arrived before it. In a command
+        flood this costs about a third of an executor's dispatch per message (20 000
+        messages/s: 15 against 42 us each, measured here). Returns the messages taken."""
+        n = 0
+        with self._lock:  # the ticks hold it already (re-entrant)
+            for sub in self._polled:
+                take, cb, typ = sub.handle.take_message, sub.callback, sub.msg_type
+                with sub.handle:
+                    while (got := take(typ, True)) is not None:
+                        cb(got[0])
+                        n += 1
+        return n
 
     def _command_callback(self, i: int, topic: str):
         # Without the lock unless recording: holding a value is one dict store (the tick
         # copies the dict, both atomic under the GIL), and a command flood must not take
-        # the lock from the tick thread message by message.
-        def cb(msg: Float64) -> None:
-            self.hold_command(i, topic, msg.data)
+        # the lock from the tick thread message by message. The subscription is raw: a
+        # Float64 is read from its CDR bytes, without building a message object (in a
+        # flood of 20 000 messages/s that object cost about 10 % of a core).
+        def cb(data: bytes) -> None:
+            try:
+                value = decode_float64(data)
+            except RecordingError as exc:  # not a CDR Float64 (no rclpy publisher sends it)
+                self._loop.muscles[i].commands.rejected_total += 1
+                self._warn_cmd[(i, topic)].report(f"rejected {topic} command: {exc}")
+                return
+            self.hold_command(i, topic, value)
         return cb
 
     # ------------------------------------------------------------------- tick
@@ -465,6 +514,7 @@ class MuscleNode(Node):
         if self._last_tick_mono is not None:
             self._tick_intervals_ns.append(t_mono - self._last_tick_mono)
         self._last_tick_mono = t_mono
+        self.take_commands()
         recorders = self._recorders
         res = self._loop.tick(self._now_ns, bool(recorders))
         plan = res.plan
@@ -753,6 +803,11 @@ class MuscleNode(Node):
         timer = getattr(self, "_timer", None)
         if isinstance(timer, WallTicker):
             timer.cancel(timeout_s=CLOSE_TIMEOUT_S)
+        polled = getattr(self, "_polled", None)
+        if polled:
+            with self._lock:  # back to the node, which destroys them and their event handlers
+                self._subscriptions.extend(polled)
+                polled.clear()
         super().destroy_node()
 
     def close(self) -> None:

@@ -58,6 +58,9 @@ class RecordingControl:
         """
         node, loop = self._node, self._loop
         target = self.target(path)
+        # commands that arrived before the start are held now, not recorded as received
+        # (the recording's initial state holds them)
+        node.take_commands()
         # channels by the resolved names of the muscles' topics (with per_muscle_topics
         # false, array commands are recorded per muscle under these names too)
         commands = {}
@@ -139,6 +142,7 @@ class RecordingControl:
         rec = self.recorder
         if rec is None:
             return None
+        self._node.take_commands()  # what arrived before the stop is recorded
         self._node.flush_command_log()
         self.recorder = None
         if self._flush_timer is not None:
