@@ -41,6 +41,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from . import validation as check
 from .activation import DEFAULT_K_OFF_PER_S, DEFAULT_K_ON_PER_M_PER_S, CalciumActivation
 from .force_control import ForceControlledHalfSarcomere
@@ -392,19 +394,70 @@ class MuscleDriver:
         if self._act is not None:
             out["calcium_M"] = cmd["calcium_M"]
         if self._spindle is not None:
-            out["ia_rate_spikes_per_s"] = sp.ia_rate_spikes_per_s
-            out["ii_rate_spikes_per_s"] = sp.ii_rate_spikes_per_s
-            out["bag_force_N_per_m2"] = sp.bag_force
-            out["chain_force_N_per_m2"] = sp.chain_force
+            _spindle_outputs(out, sp)
         self._held = cmd
         self._steps += 1
         self._last = out
         return dict(out)
 
+    @property
+    def held_block_covered(self) -> bool:
+        """True when :meth:`run_held` runs its steps as blocks (direct activation, length
+        or mtu mode; an mtu tendon is stepped one step at a time inside the block)."""
+        return self._cfg.activation == "direct" and self._cfg.mode in ("length", "mtu")
+
+    def run_held(self, dt_s: float, n_steps: int,
+                 commands: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """``n_steps`` steps of dt_s (s): the commands (others held) apply from the first
+        and are held for all; returns the last step's outputs.
+
+        Exactly (bit for bit, outputs and final state) :meth:`step` (dt_s, commands)
+        followed by n_steps - 1 :meth:`step` (dt_s). Where :attr:`held_block_covered`
+        (direct activation; length mode, or mtu mode), the fibre runs as one
+        :meth:`HalfSarcomere.run` (mtu with a tendon: step by step, the force balance
+        of each step starts from the last) and the spindle as one
+        :meth:`Spindle.run_held` on the fibre's lengths of each step; otherwise
+        (calcium activation, force mode) it is that loop of :meth:`step`. Invalid
+        commands raise :class:`ModelInputError` before any step.
+        """
+        n = int(n_steps)
+        if n < 1:
+            raise ModelInputError(f"n_steps={n_steps!r} must be >= 1")
+        if not self.held_block_covered:
+            out = self.step(dt_s, commands)
+            for _ in range(n - 1):
+                out = self.step(dt_s)
+            return out
+        cmd = self._commands(commands or {})
+        fa = cmd["activation"]
+        if self._cfg.mode == "length":
+            L = cmd["length_cmd_nm"]
+            self._mech.run(dt_s, np.full(n, fa), np.full(n, L))
+            out = self._mech_outputs(self._mech.last, cmd)
+            L_sp: Any = np.full(n, L)
+        else:
+            r, L_sp = self._mech.run_held(dt_s, fa, cmd["mtu_length_m"], n)
+            out = self._mech_outputs(r, cmd)
+        if self._spindle is not None:
+            _spindle_outputs(out, self._spindle.run_held(
+                dt_s, L_sp, cmd["gamma_dynamic"], cmd["gamma_static"]))
+        self._held = cmd
+        self._steps += n
+        self._last = out
+        return dict(out)
+
     def _step_mech(self, dt_s: float, fa: float, cmd: dict[str, float]) -> dict[str, Any]:
+        mode = self._cfg.mode
+        if mode == "length":
+            return self._mech_outputs(self._mech.step(dt_s, fa, cmd["length_cmd_nm"]), cmd)
+        if mode == "mtu":
+            return self._mech_outputs(self._mech.step(dt_s, fa, cmd["mtu_length_m"]), cmd)
+        return self._mech_outputs(self._mech.step_force_N(dt_s, fa, cmd["force_cmd"]), cmd)
+
+    def _mech_outputs(self, r: Any, cmd: dict[str, float]) -> dict[str, Any]:
+        """The outputs of a step result of the mechanics of this mode."""
         mode, A, to_m = self._cfg.mode, self._area, self._to_m
         if mode == "length":
-            r = self._mech.step(dt_s, fa, cmd["length_cmd_nm"])
             return {"time_s": r.time_s, "force": r.force * A, "stress_N_per_m2": r.force,
                     "force_active_N_per_m2": r.force_active,
                     "force_passive_N_per_m2": r.force_passive, "bound_fraction": r.f_bound,
@@ -412,7 +465,6 @@ class MuscleDriver:
                     "hs_length_nm": r.hs_length, "hs_cmd_length_nm": r.cmd_length,
                     "fiber_length_m": r.hs_length * to_m}
         if mode == "mtu":
-            r = self._mech.step(dt_s, fa, cmd["mtu_length_m"])
             return {"time_s": r.time_s, "force": r.force_N, "stress_N_per_m2": r.stress_N_per_m2,
                     "force_active_N_per_m2": r.force_active_N_per_m2,
                     "force_passive_N_per_m2": r.force_passive_N_per_m2,
@@ -423,7 +475,6 @@ class MuscleDriver:
                     "tendon_force_N": r.tendon_force_N, "tendon_strain": r.tendon_strain,
                     "tendon_slack": r.tendon_slack, "residual_N": r.residual_N,
                     "converged": r.converged, "n_trials": r.n_trials}
-        r = self._mech.step_force_N(dt_s, fa, cmd["force_cmd"])
         return {"time_s": r.time_s, "force": r.force_N, "stress_N_per_m2": r.force_N_per_m2,
                 "force_active_N_per_m2": r.force_active_N_per_m2,
                 "force_passive_N_per_m2": r.force_passive_N_per_m2,
@@ -461,8 +512,13 @@ class MuscleDriver:
         if self._act is not None:
             out["calcium_M"] = 0.0
         if self._spindle is not None:
-            sp = self._spindle.last
-            out.update(ia_rate_spikes_per_s=sp.ia_rate_spikes_per_s,
-                       ii_rate_spikes_per_s=sp.ii_rate_spikes_per_s,
-                       bag_force_N_per_m2=sp.bag_force, chain_force_N_per_m2=sp.chain_force)
+            _spindle_outputs(out, self._spindle.last)
         return {k: out[k] for k in self._out_names}
+
+
+def _spindle_outputs(out: dict[str, Any], sp: Any) -> None:
+    """Add a spindle's outputs (a SpindleOutput) to a driver output dict."""
+    out["ia_rate_spikes_per_s"] = sp.ia_rate_spikes_per_s
+    out["ii_rate_spikes_per_s"] = sp.ii_rate_spikes_per_s
+    out["bag_force_N_per_m2"] = sp.bag_force
+    out["chain_force_N_per_m2"] = sp.chain_force

@@ -40,6 +40,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from . import validation as check
 from .force_control import (
     DEFAULT_ATOL_N_PER_M2,
@@ -47,7 +49,7 @@ from .force_control import (
     passive_slope_N_per_m2_per_nm,
     solve_increasing,
 )
-from .model import HalfSarcomere
+from .model import HalfSarcomere, ModelInputError
 from .params import HalfSarcomereParams, ParameterError, preset
 
 __all__ = [
@@ -330,18 +332,7 @@ class MuscleTendonUnit:
         model, A, to_m = self.model, self.area_m2, self._nm_to_m
         tendon = self.tendon
         if tendon is None:
-            r = model.step(dt, fa, Lm * 1e9 / self.n_hs)
-            F = r.force * A
-            out = MuscleTendonStepResult(
-                time_s=r.time_s, force_N=F, fiber_force_N=F, tendon_force_N=F,
-                residual_N=0.0, stress_N_per_m2=r.force, force_active_N=r.force_active * A,
-                force_passive_N=r.force_passive * A,
-                force_active_N_per_m2=r.force_active,
-                force_passive_N_per_m2=r.force_passive, mtu_length_m=Lm,
-                fiber_length_m=r.hs_length * to_m, tendon_length_m=0.0, tendon_strain=0.0,
-                hs_length_nm=r.hs_length, hs_cmd_length_nm=r.cmd_length, f_bound=r.f_bound,
-                f_overlap=r.f_overlap, f_act=r.f_act, fiber_slack=r.slack,
-                tendon_slack=False, converged=True, n_trials=1)
+            out = self._rigid_result(model.step(dt, fa, Lm * 1e9 / self.n_hs), Lm)
             self._last = out
             return out
         saved = model.get_state()
@@ -392,3 +383,45 @@ class MuscleTendonUnit:
             n_trials=res.n_trials)
         self._last = out
         return out
+
+    def _rigid_result(self, r: Any, Lm: float) -> MuscleTendonStepResult:
+        """The result of a fibre step r (a StepResult) without a tendon at MTU length Lm (m)."""
+        A = self.area_m2
+        F = r.force * A
+        return MuscleTendonStepResult(
+            time_s=r.time_s, force_N=F, fiber_force_N=F, tendon_force_N=F,
+            residual_N=0.0, stress_N_per_m2=r.force, force_active_N=r.force_active * A,
+            force_passive_N=r.force_passive * A,
+            force_active_N_per_m2=r.force_active,
+            force_passive_N_per_m2=r.force_passive, mtu_length_m=Lm,
+            fiber_length_m=r.hs_length * self._nm_to_m, tendon_length_m=0.0,
+            tendon_strain=0.0, hs_length_nm=r.hs_length, hs_cmd_length_nm=r.cmd_length,
+            f_bound=r.f_bound, f_overlap=r.f_overlap, f_act=r.f_act, fiber_slack=r.slack,
+            tendon_slack=False, converged=True, n_trials=1)
+
+    def run_held(self, dt_s: float, f_act: float, mtu_length_m: float, n_steps: int
+                 ) -> tuple[MuscleTendonStepResult, np.ndarray]:
+        """n_steps steps of dt_s (s) with f_act and mtu_length_m (m) held.
+
+        Returns (the last step's result, the half-sarcomere length after each step, nm,
+        shape (n_steps,)): bit-identical to n_steps calls of :meth:`step`, final state
+        included. Without a tendon the fibre runs as one :meth:`HalfSarcomere.run`; with
+        one, step by step (each step's force balance starts from the last). Invalid
+        input raises :class:`ModelInputError` before the first step.
+        """
+        n = int(n_steps)
+        if n < 1:
+            raise ModelInputError(f"n_steps={n_steps!r} must be >= 1")
+        if self.tendon is not None:
+            lengths = np.empty(n)
+            for k in range(n):
+                out = self.step(dt_s, f_act, mtu_length_m)
+                lengths[k] = out.hs_length_nm
+            return out, lengths
+        dt = check.time_step_s(dt_s)
+        fa = check.fraction(f_act, "f_act")
+        Lm = check.length(mtu_length_m, "mtu_length_m", unit="m")
+        res = self.model.run(dt, np.full(n, fa), np.full(n, Lm * 1e9 / self.n_hs))
+        out = self._rigid_result(self.model.last, Lm)
+        self._last = out
+        return out, res["hs_length"]

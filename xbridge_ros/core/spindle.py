@@ -400,12 +400,13 @@ class SpindleBatch:
         return v
 
     def _intrafusal(self, L_muscle: np.ndarray) -> np.ndarray:
-        L = self._Lref + self._gain * (L_muscle - self._Lref)
+        L = self._Lref + self._gain * (L_muscle - self._Lref)  # (N,) or (T, N)
         bad = ~(L > 0)
         if np.any(bad):
             i = int(np.argmax(bad))
-            raise ModelInputError(f"muscle length {L_muscle[i]!r} nm maps to intrafusal "
-                                  f"length {L[i]!r} nm (spindle {i}): must be > 0")
+            raise ModelInputError(f"muscle length {L_muscle.flat[i]!r} nm maps to intrafusal "
+                                  f"length {L.flat[i]!r} nm (spindle {i % self.n_spindles}): "
+                                  f"must be > 0")
         return L
 
     def reset(self, length_nm: float | Sequence[float] | None = None) -> None:
@@ -451,6 +452,50 @@ class SpindleBatch:
         self._last = self._outputs(res, self._yank_f)
         return self._last
 
+    def run_held(self, dt_s: float, length_nm: Any,
+                 gamma_dynamic: float | Sequence[float] = 0.0,
+                 gamma_static: float | Sequence[float] = 0.0) -> SpindleBatchOutput:
+        """T steps of dt_s (s) with the muscle lengths of each step and the fusimotor
+        drives held; returns the last step's outputs.
+
+        The same as T calls of :meth:`step` (``length_nm[k]`` in call k, the same
+        drives in every call): outputs and final state are bit-identical. The fibers
+        run as one :meth:`HalfSarcomereBatch.run`, the yank filter step by step with
+        the float operations of :meth:`step`. ``length_nm`` has shape (T,) (the same
+        for every spindle) or (T, N), T >= 1. Every input is checked before the first
+        step: invalid input raises :class:`ModelInputError` and leaves the state
+        untouched.
+        """
+        gd = self._gamma(gamma_dynamic, "gamma_dynamic")
+        gs = self._gamma(gamma_static, "gamma_static")
+        n = self.n_spindles
+        Lm = check.series(length_nm, "length_nm", n)
+        T = Lm.shape[0]
+        if T == 0:
+            raise ModelInputError("length_nm: run_held needs at least one step")
+        if not np.all(np.isfinite(Lm)):
+            raise ModelInputError(f"length_nm={length_nm!r} must be finite")
+        L = self._intrafusal(Lm)
+        f_act = np.clip(self._a0 + (1.0 - self._a0) * np.concatenate([gd, gs]), 0.0, 1.0)
+        res = self._fibers.run(dt_s, np.broadcast_to(f_act, (T, 2 * n)),
+                               np.concatenate([L, L], axis=1))  # validates first
+        dt = float(dt_s)
+        F_bag = res["force"][:, :n]
+        a = (dt / (self._tau + dt)).tolist()
+        yank, F_prev = self._yank_f.tolist(), self._F_prev.tolist()
+        # the filter of step() one step at a time, with Python floats (the same IEEE
+        # double operations as numpy's on (N,) arrays, without their per-call cost)
+        for i, forces in enumerate(F_bag.T.tolist()):
+            y, Fp, ai = yank[i], F_prev[i], a[i]
+            for F in forces:
+                y = y + ai * ((F - Fp) / dt - y)
+                Fp = F
+            yank[i] = y
+        self._yank_f = np.array(yank)
+        self._F_prev = F_bag[-1].copy()
+        self._last = self._outputs(self._fibers.last, self._yank_f)
+        return self._last
+
     def _outputs(self, res, yank_f: np.ndarray) -> SpindleBatchOutput:
         n = self.n_spindles
         F_bag, F_chain = res.force[:n], res.force[n:]
@@ -492,10 +537,10 @@ class SpindleBatch:
         """
         L = self._initial_muscle_length if length_nm is None else length_nm
         steps = int(round(float(duration_s) / float(dt_s)))
-        out = self._last
-        for _ in range(steps):
-            out = self.step(dt_s, L, gamma_dynamic, gamma_static)
-        return out
+        if steps <= 0:
+            return self._last
+        L = np.broadcast_to(self._muscle_lengths(L, "length_nm"), (steps, self.n_spindles))
+        return self.run_held(dt_s, L, gamma_dynamic, gamma_static)
 
     # ----------------------------------------------------------------- state
     def get_state(self) -> dict[str, Any]:
@@ -562,6 +607,17 @@ class Spindle:
                             ("gamma_static", gamma_static)):
             check.scalar(value, name)
         return self._batch.step(dt_s, length_nm, gamma_dynamic, gamma_static).spindle(0)
+
+    def run_held(self, dt_s: float, length_nm: Any, gamma_dynamic: float = 0.0,
+                 gamma_static: float = 0.0) -> SpindleOutput:
+        """T steps with the muscle lengths (nm, shape (T,)) and drives held; the last
+        output (bit-identical to T calls of :meth:`step`; :meth:`SpindleBatch.run_held`)."""
+        for name, value in (("gamma_dynamic", gamma_dynamic), ("gamma_static", gamma_static)):
+            check.scalar(value, name)
+        if np.ndim(length_nm) != 1:
+            raise ModelInputError(f"length_nm must be a series of shape (T,), not "
+                                  f"{np.shape(length_nm)}")
+        return self._batch.run_held(dt_s, length_nm, gamma_dynamic, gamma_static).spindle(0)
 
     def settle(self, duration_s: float = 3.0, dt_s: float = 1e-3,
                length_nm: float | None = None, gamma_dynamic: float = 0.0,
