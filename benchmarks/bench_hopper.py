@@ -5,7 +5,8 @@
 Offline (in this process, 1 kHz loop, the shipped hopper and muscle, 10 muscle steps of
 0.1 ms per loop step): the real-time factor of :func:`xbridge_ros.body.loop.run_offline`
 for the cross-bridge and the Hill muscle, and one loop step split into physics (MuJoCo,
-``Hopper.step``), muscle (the driver's 10 steps) and the rest (reflex, bookkeeping).
+``Hopper.step``), muscle (the driver's 10 steps: one ``run_held`` block) and the rest
+(reflex, bookkeeping).
 Baselines in the same process: the cross-bridge MTU without the spindle, and MuJoCo alone.
 
 Live (two processes, ``muscle_node`` + ``body_node`` on a private DDS domain): the body
@@ -67,8 +68,7 @@ def split_offline(muscle: str, duration_s: float) -> dict[str, float]:
         if with_v:
             cmd["mtu_velocity_m_per_s"] = v
         t = pc()
-        for _ in range(loop.muscle_substeps):
-            out = drv.step(hm.dt_s, cmd)
+        out = drv.run_held(hm.dt_s, loop.muscle_substeps, cmd)
         t_mus += pc() - t
         loop.advance(out["force"], out.get(ia_key, 0.0))
     wall = pc() - t0

@@ -90,7 +90,8 @@ def test_run_held_equals_steps_bit_for_bit(case, backend):
     kw.update(CASES[case])
     cfg = DriverConfig(backend=backend, **kw)
     one, block = MuscleDriver(cfg), MuscleDriver(cfg)
-    assert block.held_block_covered == (cfg.activation == "direct" and cfg.mode != "force")
+    assert block.held_block_covered == (cfg.activation == "direct" and cfg.mode != "force"
+                                        and cfg.tendon is None)
     for k in range(120):
         cmd = _mtu_commands(one, k)
         ref = one.step(DT, cmd)
@@ -165,3 +166,20 @@ def test_spindle_settle_is_the_loop_of_steps(backend):
         b.run_held(1e-3, [[1160.0]])
     with pytest.raises(ModelInputError):
         b.run_held(1e-3, [1160.0, math.inf])
+
+
+def test_hill_mtu_run_held_equals_steps(backend):
+    from xbridge_ros.body.muscles import HillMTU, HopperMuscle
+
+    hm = HopperMuscle(hs_params=preset("skeletal_fast"), cross_section_area_m2=AREA,
+                      spindle_settle_s=0.05)
+    one = HillMTU(hm, sigma_max_N_per_m2=1.6e5, v_max_L0_per_s=10.0)
+    block = HillMTU(hm, sigma_max_N_per_m2=1.6e5, v_max_L0_per_s=10.0)
+    for k in range(60):
+        cmd = _mtu_commands(one, k)
+        cmd["mtu_velocity_m_per_s"] = -0.1 * math.cos(k / 5.0)
+        ref = one.step(DT, cmd)
+        for _ in range(SUB - 1):
+            ref = one.step(DT)
+        _equal(block.run_held(DT, SUB, cmd), ref, f"hill block {k}")
+    _equal(block.get_state(), one.get_state())

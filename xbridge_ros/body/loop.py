@@ -213,14 +213,13 @@ def run_offline(config: LoopConfig = LoopConfig(), muscle: str = "crossbridge",
                              f"{hm.rest_mtu_length_m!r} m")
     with_v = "mtu_velocity_m_per_s" in drv.command_names
     dt, n_sub = hm.dt_s, loop.muscle_substeps
+    run_held = drv.run_held  # n_sub steps with the commands held (bit-identical to steps)
     for _ in range(config.n_steps):
         a, L, v = loop.commands()
         cmd = {"activation": a, "mtu_length_m": L}
         if with_v:
             cmd["mtu_velocity_m_per_s"] = v
-        out = None
-        for _ in range(n_sub):
-            out = drv.step(dt, cmd)
+        out = run_held(dt, n_sub, cmd)
         loop.advance(out["force"], out["ia_rate_spikes_per_s"])
     return {"record": loop.result(), "config": config, "muscle": muscle, "loop": loop,
             "driver": drv, "hopper_muscle": hm}

@@ -300,6 +300,24 @@ class HillMTU:
 
     def step(self, dt_s: float, commands: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """Advance by dt_s (s) with the given commands (others held)."""
+        held = self._commands(commands)
+        L_nm = held["mtu_length_m"] / self._to_m
+        return self._advance(dt_s, 1, held, self._spindle.step(dt_s, L_nm, 0.0, 0.0))
+
+    def run_held(self, dt_s: float, n_steps: int,
+                 commands: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """``n_steps`` steps of dt_s (s) with the commands (others held) applied from the
+        first; the last step's outputs, bit-identical to :meth:`step` (dt_s, commands)
+        and n_steps - 1 :meth:`step` (dt_s) (the spindle as one :meth:`Spindle.run_held`)."""
+        n = int(n_steps)
+        if n < 1:
+            raise ModelInputError(f"n_steps={n_steps!r} must be >= 1")
+        held = self._commands(commands)
+        L_nm = held["mtu_length_m"] / self._to_m
+        return self._advance(dt_s, n, held,
+                             self._spindle.run_held(dt_s, [L_nm] * n, 0.0, 0.0))
+
+    def _commands(self, commands: Mapping[str, Any] | None) -> dict[str, float]:
         held = dict(self._held)
         for name, value in (commands or {}).items():
             if name not in held:
@@ -316,12 +334,15 @@ class HillMTU:
             if name == "mtu_length_m" and not v > 0:
                 raise ModelInputError(f"command mtu_length_m={value!r} must be a length > 0")
             held[name] = v
+        return held
+
+    def _advance(self, dt_s: float, n: int, held: dict[str, float], sp: Any) -> dict[str, Any]:
+        """Book n steps with the held commands; sp: the spindle's output of the last."""
         L_nm = held["mtu_length_m"] / self._to_m
         v_short = -held["mtu_velocity_m_per_s"] / (self._L0 * self._to_m)  # L0/s, + shortening
         stress = float(self.hill.stress(held["activation"], L_nm, v_short))
-        sp = self._spindle.step(dt_s, L_nm, 0.0, 0.0)
         self._held = held
-        self._steps += 1
+        self._steps += n
         self._t = self._steps * float(dt_s)
         self._last = {"time_s": self._t, "force": stress * self._area,
                       "stress_N_per_m2": stress, "f_act": held["activation"],

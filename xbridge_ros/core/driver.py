@@ -402,9 +402,11 @@ class MuscleDriver:
 
     @property
     def held_block_covered(self) -> bool:
-        """True when :meth:`run_held` runs its steps as blocks (direct activation, length
-        or mtu mode; an mtu tendon is stepped one step at a time inside the block)."""
-        return self._cfg.activation == "direct" and self._cfg.mode in ("length", "mtu")
+        """True when :meth:`run_held` runs its steps as blocks: direct activation, and
+        length mode or mtu mode without a tendon (no per-step solver: every step converges)."""
+        cfg = self._cfg
+        return cfg.activation == "direct" and (
+            cfg.mode == "length" or (cfg.mode == "mtu" and cfg.tendon is None))
 
     def run_held(self, dt_s: float, n_steps: int,
                  commands: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -413,12 +415,11 @@ class MuscleDriver:
 
         Exactly (bit for bit, outputs and final state) :meth:`step` (dt_s, commands)
         followed by n_steps - 1 :meth:`step` (dt_s). Where :attr:`held_block_covered`
-        (direct activation; length mode, or mtu mode), the fibre runs as one
-        :meth:`HalfSarcomere.run` (mtu with a tendon: step by step, the force balance
-        of each step starts from the last) and the spindle as one
-        :meth:`Spindle.run_held` on the fibre's lengths of each step; otherwise
-        (calcium activation, force mode) it is that loop of :meth:`step`. Invalid
-        commands raise :class:`ModelInputError` before any step.
+        (direct activation; length mode, or mtu mode without a tendon) the fibre runs
+        as one :meth:`HalfSarcomere.run` and the spindle as one :meth:`Spindle.run_held`
+        on the fibre's lengths of each step; otherwise (calcium activation, force
+        mode, a tendon's per-step force balance) it is that loop of :meth:`step`.
+        Invalid commands raise :class:`ModelInputError` before any step.
         """
         n = int(n_steps)
         if n < 1:

@@ -401,23 +401,19 @@ class MuscleTendonUnit:
 
     def run_held(self, dt_s: float, f_act: float, mtu_length_m: float, n_steps: int
                  ) -> tuple[MuscleTendonStepResult, np.ndarray]:
-        """n_steps steps of dt_s (s) with f_act and mtu_length_m (m) held.
+        """n_steps steps of dt_s (s) with f_act and mtu_length_m (m) held, without a tendon.
 
         Returns (the last step's result, the half-sarcomere length after each step, nm,
         shape (n_steps,)): bit-identical to n_steps calls of :meth:`step`, final state
-        included. Without a tendon the fibre runs as one :meth:`HalfSarcomere.run`; with
-        one, step by step (each step's force balance starts from the last). Invalid
+        included (the fibre runs as one :meth:`HalfSarcomere.run`). With a tendon (each
+        step's force balance starts from the last) call :meth:`step`: ValueError. Invalid
         input raises :class:`ModelInputError` before the first step.
         """
+        if self.tendon is not None:
+            raise ValueError("run_held runs an MTU without a tendon; step a tendon's MTU")
         n = int(n_steps)
         if n < 1:
             raise ModelInputError(f"n_steps={n_steps!r} must be >= 1")
-        if self.tendon is not None:
-            lengths = np.empty(n)
-            for k in range(n):
-                out = self.step(dt_s, f_act, mtu_length_m)
-                lengths[k] = out.hs_length_nm
-            return out, lengths
         dt = check.time_step_s(dt_s)
         fa = check.fraction(f_act, "f_act")
         Lm = check.length(mtu_length_m, "mtu_length_m", unit="m")

@@ -162,7 +162,13 @@ class _HalfSarcomereSteps:
 
 
 class _DriverSteps:
-    """One muscle in any mode: the MuscleDriver itself."""
+    """One muscle in any mode: the MuscleDriver itself.
+
+    Where the driver runs held commands as blocks (:attr:`MuscleDriver.held_block_covered`:
+    no per-step solver, every step converges) the n steps of a tick are one
+    :meth:`MuscleDriver.run_held`, bit-identical to n steps; otherwise one step at a time,
+    counting the steps whose force balance did not converge.
+    """
 
     state_kind = "driver"
 
@@ -172,9 +178,13 @@ class _DriverSteps:
         cfg = self.driver.config
         self._keys = self.muscle.output_keys
         self._mode, self._spindle = cfg.mode, cfg.spindle
+        self._block = self.driver.held_block_covered
 
     def run(self, dt: float, n: int, cmds: Sequence[Mapping[str, float]]
             ) -> tuple[Any, int, int, float]:
+        if self._block and n > 0:
+            result = self.driver.run_held(dt, n, cmds[0])
+            return result, n, 0, result.get("residual_N", math.nan)
         step = self.driver.step
         result = step(dt, cmds[0])  # the tick's commands; the driver holds them after
         done, bad = 1, 0 if result.get("converged", True) else 1
