@@ -16,6 +16,7 @@ new one with :meth:`load`) and implements
 * ``step(dt, f_act, cmd) -> tuple`` of (N,) arrays in the order of
   :data:`~xbridge_ros.core.numerics.OUT_NAMES` (slack as bool);
 * ``run(dt, f_act, cmd) -> dict`` of (T, N) arrays, exactly the same steps;
+* ``run_held(dt, f_act, cmd, T) -> array`` (T, N, N_OUT): ``run`` with (N,) inputs held;
 * ``step_one(dt_s, f_act, cmd) -> tuple``: the unvalidated single-cell fast path,
   the numba kernel's output tuple (status first; status 0: the state has moved on,
   anything else: nothing changed, take the validated path), available for a dt once
@@ -245,6 +246,13 @@ class NumpyBackend:
             raise
         return out
 
+    def run_held(self, dt: float, fa: np.ndarray, cmd: np.ndarray, T: int) -> np.ndarray:
+        """T steps with fa, cmd (N,) held (:meth:`run` of them): outputs (T, N, N_OUT) in
+        the order of OUT_NAMES, slack as 1.0 / 0.0."""
+        N = fa.shape[0]
+        out = self.run(dt, np.broadcast_to(fa, (T, N)), np.broadcast_to(cmd, (T, N)))
+        return np.stack([out[key].astype(np.float64) for key in OUT_NAMES], axis=2)
+
     # ------------------------------------------------------------------ slack
     def _cell_force(self, i: int, n_row: np.ndarray, L: float, s: float) -> float:
         """Total force of cell i's distribution n_row, at length L, moved by s nm."""
@@ -428,6 +436,16 @@ class NumbaBackend:
         self.S = S
         return {key: res[:, :, j] != 0 if key == "slack" else res[:, :, j].copy()
                 for j, key in enumerate(OUT_NAMES)}
+
+    def run_held(self, dt: float, fa: np.ndarray, cmd: np.ndarray, T: int) -> np.ndarray:
+        """T steps with fa, cmd (N,) held (one :func:`kernels.run_held_cells` call):
+        outputs (T, N, N_OUT) in the order of OUT_NAMES, slack as 1.0 / 0.0."""
+        kern = self._kern
+        res = np.empty((T, self.cells.n_cells, kern.N_OUT))
+        bad = kern.run_held_cells(self.S, self.constants(dt), fa, cmd, res)
+        if bad >= 0:
+            raise ModelInputError(no_root_message(bad))
+        return res
 
 
 #: backend name -> class

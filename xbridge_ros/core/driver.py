@@ -416,7 +416,7 @@ class MuscleDriver:
         Exactly (bit for bit, outputs and final state) :meth:`step` (dt_s, commands)
         followed by n_steps - 1 :meth:`step` (dt_s). Where :attr:`held_block_covered`
         (direct activation; length mode, or mtu mode without a tendon) the fibre runs
-        as one :meth:`HalfSarcomere.run` and the spindle as one :meth:`Spindle.run_held`
+        as one :meth:`HalfSarcomere.run_held` and the spindle as one :meth:`Spindle.run_held`
         on the fibre's lengths of each step; otherwise (calcium activation, force
         mode, a tendon's per-step force balance) it is that loop of :meth:`step`.
         Invalid commands raise :class:`ModelInputError` before any step.
@@ -433,8 +433,8 @@ class MuscleDriver:
         fa = cmd["activation"]
         if self._cfg.mode == "length":
             L = cmd["length_cmd_nm"]
-            self._mech.run(dt_s, np.full(n, fa), np.full(n, L))
-            out = self._mech_outputs(self._mech.last, cmd)
+            r, _ = self._mech.run_held(dt_s, fa, L, n)
+            out = self._mech_outputs(r, cmd)
             L_sp: Any = np.full(n, L)
         else:
             r, L_sp = self._mech.run_held(dt_s, fa, cmd["mtu_length_m"], n)

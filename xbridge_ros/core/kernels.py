@@ -79,6 +79,7 @@ from .numerics import (  # noqa: E402, F401  (re-exported: the model reads them 
     ZERO_SEARCH_LIMIT_NM,
     fingerprint,
 )
+from .spindle import afferent_rates as _afferent_rates_py  # noqa: E402
 
 
 def _jit(fn, inline="never"):
@@ -686,6 +687,78 @@ def run_cells(S, C, fa, cmd, out):
             s[S_LCMD] = cmd[T - 1, i]
             s[S_FACT] = fa[T - 1, i]
     return -1
+
+
+@_jit
+def run_held_cells(S, C, fa, cmd, out):
+    """run_cells with the inputs of every step held: fa, cmd (N,); T = out.shape[0] steps,
+    outputs into out (T, N, N_OUT). Runs on a copy of S, copied back on success, so S is
+    untouched on failure. Returns -1, or the first failing cell."""
+    T = out.shape[0]
+    N = S.shape[0]
+    fa2 = np.empty((T, N))
+    cmd2 = np.empty((T, N))
+    for k in range(T):
+        for i in range(N):
+            fa2[k, i] = fa[i]
+            cmd2[k, i] = cmd[i]
+    S2 = S.copy()
+    st = run_cells(S2, C, fa2, cmd2, out)
+    if st >= 0:
+        return st // T
+    S[:, :] = S2
+    return -1
+
+
+@_jit
+def run_spindle_cells(S, C, fa, L_muscle, L_ref, gain, a, dt, F_prev, yank, out):
+    """The steps of spindle.SpindleBatch.run_held: T = L_muscle.shape[0] steps of n
+    spindles (L_muscle (T, n), nm), fibers in S (bag cells 0..n-1, chain n..2n-1)
+    with activations fa (2n,) held.
+
+    Per step and spindle the intrafusal length L_ref + gain (L_muscle - L_ref) of both
+    fibers, the fiber steps (run_cells; outputs into out (T, 2n, N_OUT)), then the yank
+    filter on the bag force F, as SpindleBatch.step: yank <- yank + a ((F - F_prev) / dt
+    - yank), F_prev <- F. In place in S, F_prev and yank on success only. Returns -1;
+    -2 when a muscle length is not finite or maps to an intrafusal length that is not a
+    finite length > 0 (the model's validating path then says which); or the first
+    failing fiber.
+    """
+    T, n = L_muscle.shape
+    L = np.empty((T, 2 * n))
+    fa2 = np.empty((T, 2 * n))
+    for k in range(T):
+        for i in range(n):
+            Lm = L_muscle[k, i]
+            if not abs(Lm) < math.inf:
+                return -2
+            Li = L_ref[i] + gain[i] * (Lm - L_ref[i])
+            if not 0.0 < Li < math.inf:
+                return -2
+            L[k, i] = Li
+            L[k, n + i] = Li
+        for i in range(2 * n):
+            fa2[k, i] = fa[i]
+    S2 = S.copy()
+    st = run_cells(S2, C, fa2, L, out)
+    if st >= 0:
+        return st // T
+    for i in range(n):
+        y = yank[i]
+        Fp = F_prev[i]
+        ai = a[i]
+        for k in range(T):
+            F = out[k, i, 0]
+            y = y + ai * ((F - Fp) / dt - y)
+            Fp = F
+        yank[i] = y
+        F_prev[i] = Fp
+    S[:, :] = S2
+    return -1
+
+
+#: spindle.afferent_rates compiled: the same source, the same operations
+afferent_rates = _jit(_afferent_rates_py)
 
 
 # ----------------------------------------------------------- after every kernel

@@ -276,7 +276,13 @@ class HalfSarcomereBatch:
     @property
     def last(self) -> BatchStepResult:
         """The outputs of the last step (or of the rest state after reset)."""
-        if self._last is None:  # after a step_single fast step: built on demand
+        if self._last is None and isinstance(self._last_out, np.ndarray):
+            # after a run_held kernel call: its last rows (N, N_OUT), built on demand
+            cols = self._last_out.T.copy()
+            self._last = self._result(
+                (cols[0], cols[1], cols[2], cols[3], cols[4], cols[5], cols[6] != 0),
+                self._impl.L_cmd.copy(), self._impl.f_act.copy())
+        elif self._last is None:  # after a step_single fast step: built on demand
             _, F, Fa, Fp, fb, fo, L = self._last_out[:7]
             L_cmd = self._impl.L_cmd.copy()
             self._last = BatchStepResult(
@@ -368,13 +374,7 @@ class HalfSarcomereBatch:
             self._steps += 1
             self._last = None
             self._last_out = r
-            res = _new_object(StepResult)
-            _set_attr(res, "__dict__", {
-                "time_s": self._time_s, "force": r[1], "force_active": r[2],
-                "force_passive": r[3], "f_bound": r[4], "f_overlap": r[5],
-                "hs_length": r[6], "cmd_length": r[8], "f_act": r[7],
-                "slack": r[6] != r[8]})
-            return res
+            return _step_result(self._time_s, r[1], r[2], r[3], r[4], r[5], r[6], r[8], r[7])
         if self.n_cells != 1:
             raise ModelInputError(f"step_single steps a one-cell batch, this one has "
                                   f"{self.n_cells} cells")
@@ -418,6 +418,42 @@ class HalfSarcomereBatch:
                                   cmd[-1].copy(), fa[-1].copy())
         return out
 
+    def run_held(self, dt_s: float, f_act: float | Sequence[float],
+                 cmd_length_nm: float | Sequence[float], n_steps: int) -> np.ndarray:
+        """n_steps steps of dt_s (s) with f_act (0..1) and cmd_length_nm (nm) held
+        (scalars or (N,)): the same as :meth:`run` of them (bit-identical to steps),
+        without building the series. Returns the half-sarcomere length after each
+        step, nm, shape (n_steps, N); :attr:`last` is the last step's outputs."""
+        dt = check.time_step_s(dt_s)
+        fa = check.vector(f_act, "f_act", self.n_cells)
+        check.check_fractions(fa, "f_act")
+        cmd = check.vector(cmd_length_nm, "cmd_length_nm", self.n_cells)
+        check.check_lengths(cmd, "cmd_length_nm")
+        return self._run_held(dt, fa, cmd, n_steps)[:, :, 5].copy()  # hs_length
+
+    def _run_held(self, dt: float, fa: np.ndarray, cmd: np.ndarray, n_steps: int
+                  ) -> np.ndarray:
+        """:meth:`run_held` of validated inputs (dt a float, fa and cmd float64 (N,)):
+        the outputs of every step, (T, N, N_OUT) in the order of OUT_NAMES."""
+        T = int(n_steps)
+        if T < 1:
+            raise ModelInputError(f"n_steps={n_steps!r} must be >= 1")
+        res = self._impl.run_held(dt, fa, cmd, T)
+        self._book_held(dt, T, res[T - 1])
+        return res
+
+    def _book_held(self, dt: float, T: int, last: np.ndarray) -> None:
+        """Keep the books of T steps of dt that the backend's state has already taken:
+        time, step count and :attr:`last` (built when asked for from ``last``, the last
+        step's outputs (N, N_OUT) in the order of OUT_NAMES, slack as 1.0 / 0.0)."""
+        t = self._time_s
+        for _ in range(T):  # as run's sequential sum, and as time_s += dt each step
+            t += dt
+        self._time_s = t
+        self._steps += T
+        self._last = None
+        self._last_out = last
+
     def _result(self, out: tuple[np.ndarray, ...], cmd: np.ndarray, fa: np.ndarray
                 ) -> BatchStepResult:
         """The BatchStepResult of backend outputs (in the order of OUT_NAMES)."""
@@ -425,6 +461,20 @@ class HalfSarcomereBatch:
         return BatchStepResult(
             time_s=self._time_s, force=F, force_active=Fa, force_passive=Fp, f_bound=fb,
             f_overlap=fo, hs_length=L, cmd_length=cmd, f_act=fa, slack=slack)
+
+
+def _step_result(time_s: float, force: float, force_active: float, force_passive: float,
+                 f_bound: float, f_overlap: float, hs_length: float, cmd_length: float,
+                 f_act: float) -> StepResult:
+    """A StepResult of floats without the frozen-dataclass __init__ (slack: the length
+    differs from the command)."""
+    res = _new_object(StepResult)
+    _set_attr(res, "__dict__", {
+        "time_s": time_s, "force": force, "force_active": force_active,
+        "force_passive": force_passive, "f_bound": f_bound, "f_overlap": f_overlap,
+        "hs_length": hs_length, "cmd_length": cmd_length, "f_act": f_act,
+        "slack": hs_length != cmd_length})
+    return res
 
 
 class HalfSarcomere:
@@ -504,6 +554,18 @@ class HalfSarcomere:
         """T steps at once (see :meth:`HalfSarcomereBatch.run`): arrays of shape (T,)."""
         out = self._batch.run(dt_s, f_act, cmd_length_nm)
         return {key: (v if key == "t" else v[:, 0]) for key, v in out.items()}
+
+    def run_held(self, dt_s: float, f_act: float, cmd_length_nm: float, n_steps: int
+                 ) -> tuple[StepResult, np.ndarray]:
+        """n_steps steps with f_act and cmd_length_nm held (bit-identical to steps): (the
+        last step's result, the length after each step, nm, shape (n_steps,))."""
+        dt = check.time_step_s(dt_s)
+        fa = check.fraction(f_act, "f_act")
+        cmd = check.length(cmd_length_nm, "cmd_length_nm")
+        b = self._batch
+        res = b._run_held(dt, np.array([fa]), np.array([cmd]), n_steps)
+        F, Fa, Fp, fb, fo, L = res[-1, 0, :6].tolist()
+        return _step_result(b.time_s, F, Fa, Fp, fb, fo, L, cmd, fa), res[:, 0, 5].copy()
 
     def force_if_moved_to(self, length_nm: float) -> float:
         """Total force (N m^-2) if the length changed to length_nm now, no kinetics."""

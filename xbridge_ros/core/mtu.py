@@ -405,7 +405,7 @@ class MuscleTendonUnit:
 
         Returns (the last step's result, the half-sarcomere length after each step, nm,
         shape (n_steps,)): bit-identical to n_steps calls of :meth:`step`, final state
-        included (the fibre runs as one :meth:`HalfSarcomere.run`). With a tendon (each
+        included (the fibre runs as one :meth:`HalfSarcomere.run_held`). With a tendon (each
         step's force balance starts from the last) call :meth:`step`: ValueError. Invalid
         input raises :class:`ModelInputError` before the first step.
         """
@@ -417,7 +417,7 @@ class MuscleTendonUnit:
         dt = check.time_step_s(dt_s)
         fa = check.fraction(f_act, "f_act")
         Lm = check.length(mtu_length_m, "mtu_length_m", unit="m")
-        res = self.model.run(dt, np.full(n, fa), np.full(n, Lm * 1e9 / self.n_hs))
-        out = self._rigid_result(self.model.last, Lm)
+        r, lengths = self.model.run_held(dt, fa, Lm * 1e9 / self.n_hs, n)
+        out = self._rigid_result(r, Lm)
         self._last = out
-        return out, res["hs_length"]
+        return out, lengths

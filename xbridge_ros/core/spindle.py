@@ -37,12 +37,13 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from . import validation as check
 from .model import HalfSarcomereBatch, ModelInputError
+from .numerics import no_root_message
 from .params import HalfSarcomereParams, ParameterError, preset
 
 #: Default factor applied to every attachment and detachment rate of the bag fiber.
@@ -277,6 +278,38 @@ class SpindleOutput:
     chain_slack: bool
 
 
+#: The afferent constants of :func:`afferent_rates` (the rows of its ``k``): SpindleParams
+#: fields.
+AFFERENT_FIELDS = (
+    "dynamic_threshold_bag_N_per_m2", "static_threshold_chain_N_per_m2",
+    "k_dynamic_bag_spikes_per_s_per_N_per_m2", "k_yank_bag_spikes_per_s_per_N_per_m2_per_s",
+    "yank_threshold_N_per_m2_per_s", "k_static_chain_spikes_per_s_per_N_per_m2",
+    "ia_occlusion_factor", "ia_threshold_spikes_per_s",
+    "ii_k_chain_spikes_per_s_per_N_per_m2", "ii_k_bag_spikes_per_s_per_N_per_m2",
+    "ii_threshold_spikes_per_s", "max_rate_spikes_per_s")
+
+
+def afferent_rates(F_bag: np.ndarray, F_chain: np.ndarray, yank_f: np.ndarray,
+                   k: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(yank, D, S, Ia, II) of N spindles (the module doc's formulas), arrays (N,).
+
+    F_bag, F_chain: fiber forces, N m^-2; yank_f: the filtered yank, N m^-2 s^-1; k:
+    (12, N) constants, rows :data:`AFFERENT_FIELDS`. Plain array code that numba
+    compiles too (``kernels.afferent_rates``): the same operations, the same floats.
+    """
+    yank = np.maximum(0.0, yank_f)
+    bag_above = np.maximum(0.0, F_bag - k[0])
+    chain_above = np.maximum(0.0, F_chain - k[1])
+    D = k[2] * bag_above + k[3] * np.maximum(0.0, yank - k[4])
+    S = k[5] * chain_above
+    ia = np.maximum(D, S) + k[6] * np.minimum(D, S) - k[7]
+    ii = k[8] * chain_above + k[9] * bag_above - k[10]
+    # rectify (a NaN, impossible with valid fiber forces, would also map to 0) and saturate
+    ia = np.minimum(np.where(ia > 0.0, ia, 0.0), k[11])
+    ii = np.minimum(np.where(ii > 0.0, ii, 0.0), k[11])
+    return yank, D, S, ia, ii
+
+
 @dataclass(frozen=True)
 class SpindleBatchOutput:
     """Outputs of one step of N spindles: arrays of shape (N,), fields as SpindleOutput."""
@@ -296,13 +329,29 @@ class SpindleBatchOutput:
 
     def spindle(self, i: int) -> SpindleOutput:
         """The outputs of spindle i."""
-        kw = {f.name: getattr(self, f.name) for f in fields(self)}
         out: dict[str, Any] = {"time_s": self.time_s}
-        for k, v in kw.items():
-            if k == "time_s":
-                continue
+        d = self.__dict__
+        for k in _ARRAY_FIELDS:
+            v = d[k]
             out[k] = bool(v[i]) if v.dtype == bool else float(v[i])
-        return SpindleOutput(**out)
+        # the frozen dataclass's fields, set at once (its __init__ costs as much again)
+        res = _new_object(SpindleOutput)
+        _set_attr(res, "__dict__", out)
+        return res
+
+
+_ARRAY_FIELDS = tuple(f.name for f in fields(SpindleBatchOutput) if f.name != "time_s")
+_new_object = object.__new__
+_set_attr = object.__setattr__
+
+
+class _Rows(NamedTuple):
+    """The fields of a fiber step result that SpindleBatch._outputs reads."""
+
+    time_s: float
+    force: np.ndarray
+    hs_length: np.ndarray
+    slack: np.ndarray
 
 
 class SpindleBatch:
@@ -347,18 +396,7 @@ class SpindleBatch:
         self._Lref = arr("length_reference_nm")
         self._gain = arr("length_gain")
         self._tau = arr("yank_filter_time_constant_s")
-        self._y_thr = arr("yank_threshold_N_per_m2_per_s")
-        self._k_dyn = arr("k_dynamic_bag_spikes_per_s_per_N_per_m2")
-        self._thr_bag = arr("dynamic_threshold_bag_N_per_m2")
-        self._k_y = arr("k_yank_bag_spikes_per_s_per_N_per_m2_per_s")
-        self._k_stat = arr("k_static_chain_spikes_per_s_per_N_per_m2")
-        self._thr_chain = arr("static_threshold_chain_N_per_m2")
-        self._occ = arr("ia_occlusion_factor")
-        self._ia_thr = arr("ia_threshold_spikes_per_s")
-        self._ii_k_chain = arr("ii_k_chain_spikes_per_s_per_N_per_m2")
-        self._ii_k_bag = arr("ii_k_bag_spikes_per_s_per_N_per_m2")
-        self._ii_thr = arr("ii_threshold_spikes_per_s")
-        self._rmax = arr("max_rate_spikes_per_s")
+        self._afferent_k = np.array([arr(f) for f in AFFERENT_FIELDS])
         fiber_params = [p.bag_params for p in plist] + [p.chain_params for p in plist]
         L_muscle = self._muscle_lengths(
             self._Lref if initial_length_nm is None else initial_length_nm,
@@ -366,6 +404,7 @@ class SpindleBatch:
         self._initial_muscle_length = L_muscle
         self._fibers = HalfSarcomereBatch(fiber_params, 2 * n,
                                           np.tile(self._intrafusal(L_muscle), 2))
+        self._fa_cache: tuple[tuple[Any, Any], np.ndarray] | None = None
         self.reset()
 
     # ---------------------------------------------------------------- set-up
@@ -466,20 +505,35 @@ class SpindleBatch:
         step: invalid input raises :class:`ModelInputError` and leaves the state
         untouched.
         """
-        gd = self._gamma(gamma_dynamic, "gamma_dynamic")
-        gs = self._gamma(gamma_static, "gamma_static")
+        f_act = self._fusimotor_activation(gamma_dynamic, gamma_static)
         n = self.n_spindles
         Lm = check.series(length_nm, "length_nm", n)
         T = Lm.shape[0]
         if T == 0:
             raise ModelInputError("length_nm: run_held needs at least one step")
+        dt = check.time_step_s(dt_s)
+        fibers = self._fibers
+        if fibers.backend == "numba":  # one kernel call; it checks the lengths
+            impl = fibers._impl
+            out = np.empty((T, 2 * n, impl._kern.N_OUT))
+            st = impl._kern.run_spindle_cells(
+                impl.S, impl.constants(dt), f_act, Lm, self._Lref, self._gain,
+                dt / (self._tau + dt), dt, self._F_prev, self._yank_f, out)
+            if st == -1:
+                rows = out[T - 1]
+                fibers._book_held(dt, T, rows)
+                self._last = self._outputs(
+                    _Rows(fibers.time_s, rows[:, 0].copy(), rows[:, 5].copy(),
+                          rows[:, 6] != 0), self._yank_f, impl._kern.afferent_rates)
+                return self._last
+            if st >= 0:
+                raise ModelInputError(no_root_message(st))
+            # -2: a length the validating path below refuses, saying which
         if not np.all(np.isfinite(Lm)):
             raise ModelInputError(f"length_nm={length_nm!r} must be finite")
         L = self._intrafusal(Lm)
-        f_act = np.clip(self._a0 + (1.0 - self._a0) * np.concatenate([gd, gs]), 0.0, 1.0)
-        res = self._fibers.run(dt_s, np.broadcast_to(f_act, (T, 2 * n)),
-                               np.concatenate([L, L], axis=1))  # validates first
-        dt = float(dt_s)
+        res = fibers.run(dt, np.broadcast_to(f_act, (T, 2 * n)),
+                         np.concatenate([L, L], axis=1))  # validates first
         F_bag = res["force"][:, :n]
         a = (dt / (self._tau + dt)).tolist()
         yank, F_prev = self._yank_f.tolist(), self._F_prev.tolist()
@@ -493,28 +547,40 @@ class SpindleBatch:
             yank[i] = y
         self._yank_f = np.array(yank)
         self._F_prev = F_bag[-1].copy()
-        self._last = self._outputs(self._fibers.last, self._yank_f)
+        self._last = self._outputs(fibers.last, self._yank_f)
         return self._last
 
-    def _outputs(self, res, yank_f: np.ndarray) -> SpindleBatchOutput:
+    def _fusimotor_activation(self, gamma_dynamic: Any, gamma_static: Any) -> np.ndarray:
+        """The fibers' activations (2N,) of validated fusimotor drives (the last pair of
+        scalars is remembered: a new array only when they change)."""
+        key = (gamma_dynamic, gamma_static)
+        cached = self._fa_cache
+        if cached is not None and type(gamma_dynamic) is float \
+                and type(gamma_static) is float and cached[0] == key:
+            return cached[1]
+        gd = self._gamma(gamma_dynamic, "gamma_dynamic")
+        gs = self._gamma(gamma_static, "gamma_static")
+        f_act = np.clip(self._a0 + (1.0 - self._a0) * np.concatenate([gd, gs]), 0.0, 1.0)
+        if type(gamma_dynamic) is float and type(gamma_static) is float:
+            self._fa_cache = (key, f_act)
+        return f_act
+
+    def _outputs(self, res: Any, yank_f: np.ndarray, rates: Any = afferent_rates
+                 ) -> SpindleBatchOutput:
+        """The outputs of the fibers' step result res (time_s, force, hs_length, slack of
+        the 2N fibers) and the filtered yank; rates: :func:`afferent_rates` or its
+        compiled form."""
         n = self.n_spindles
         F_bag, F_chain = res.force[:n], res.force[n:]
-        yank = np.maximum(0.0, yank_f)
-        bag_above = np.maximum(0.0, F_bag - self._thr_bag)
-        chain_above = np.maximum(0.0, F_chain - self._thr_chain)
-        D = self._k_dyn * bag_above + self._k_y * np.maximum(0.0, yank - self._y_thr)
-        S = self._k_stat * chain_above
-        ia = np.maximum(D, S) + self._occ * np.minimum(D, S) - self._ia_thr
-        ii = self._ii_k_chain * chain_above + self._ii_k_bag * bag_above - self._ii_thr
-        # rectify (a NaN, impossible with valid fiber forces, would also map to 0) and saturate
-        ia = np.minimum(np.where(ia > 0.0, ia, 0.0), self._rmax)
-        ii = np.minimum(np.where(ii > 0.0, ii, 0.0), self._rmax)
-        return SpindleBatchOutput(
+        yank, D, S, ia, ii = rates(F_bag, F_chain, yank_f, self._afferent_k)
+        out = _new_object(SpindleBatchOutput)  # the frozen dataclass without its __init__
+        _set_attr(out, "__dict__", dict(
             time_s=res.time_s, ia_rate_spikes_per_s=ia, ii_rate_spikes_per_s=ii,
             bag_force=F_bag.copy(), chain_force=F_chain.copy(), bag_yank=yank,
             dynamic_drive=D, static_drive=S, bag_length=res.hs_length[:n].copy(),
             chain_length=res.hs_length[n:].copy(), bag_slack=res.slack[:n].copy(),
-            chain_slack=res.slack[n:].copy())
+            chain_slack=res.slack[n:].copy()))
+        return out
 
     def settle(self, duration_s: float = 3.0, dt_s: float = 1e-3,
                length_nm: float | Sequence[float] | None = None,
@@ -613,7 +679,8 @@ class Spindle:
         """T steps with the muscle lengths (nm, shape (T,)) and drives held; the last
         output (bit-identical to T calls of :meth:`step`; :meth:`SpindleBatch.run_held`)."""
         for name, value in (("gamma_dynamic", gamma_dynamic), ("gamma_static", gamma_static)):
-            check.scalar(value, name)
+            if type(value) is not float:  # a float is a scalar
+                check.scalar(value, name)
         if np.ndim(length_nm) != 1:
             raise ModelInputError(f"length_nm must be a series of shape (T,), not "
                                   f"{np.shape(length_nm)}")
