@@ -109,18 +109,21 @@ def live(duration_s: float) -> dict[str, float] | None:
         muscle.send_signal(2)
         _, merr = muscle.communicate(timeout=30)
     m = re.search(r"done: steps=(\d+) sim_s=([\d.]+) wall_s=([\d.]+) real_time_factor=([\d.]+) "
-                  r"muscle_wait_s=([\d.]+) physics_s=([\d.]+)", body.stderr)
+                  r"muscle_wait_s=([\d.]+) physics_s=([\d.]+) outputs_publish_s=([\d.]+)",
+                  body.stderr)
     w = re.search(r"tick_work_us_median=([\d.]+)", merr)
     if body.returncode != 0 or m is None:
         print("live run failed:", body.stderr[-500:])
         return None
-    n, wall, wait, phys = int(m[1]), float(m[3]), float(m[5]), float(m[6])
+    n, wall, wait, phys, pub = (int(m[1]), float(m[3]), float(m[5]), float(m[6]),
+                                float(m[7]))
     work = float(w[1]) if w else float("nan")
     step = wall / n * 1e6
     wait_us = wait / n * 1e6
+    pub_us = pub / n * 1e6
     return {"rtf": float(m[4]), "step_us": step, "wait_us": wait_us, "muscle_tick_us": work,
-            "transport_us": wait_us - work, "physics_us": phys / n * 1e6,
-            "body_rest_us": step - wait_us - phys / n * 1e6}
+            "overlapped_publish_us": pub_us, "transport_us": wait_us - work - pub_us,
+            "physics_us": phys / n * 1e6, "body_rest_us": step - wait_us - phys / n * 1e6}
 
 
 def main() -> int:
@@ -150,7 +153,9 @@ def main() -> int:
             print(f"live closed loop (body_node + muscle_node, 1 kHz, {dur:g} s): real-time "
                   f"factor {r['rtf']:.3f}x; per step {r['step_us']:.0f} us = wait for the "
                   f"muscle {r['wait_us']:.0f} us (muscle tick work {r['muscle_tick_us']:.0f} "
-                  f"us + transport {r['transport_us']:.0f} us) + physics "
+                  f"us + the body's publishing of the last step meanwhile "
+                  f"{r['overlapped_publish_us']:.0f} us + rest: transport "
+                  f"{r['transport_us']:.0f} us) + physics "
                   f"{r['physics_us']:.0f} us + body rest {r['body_rest_us']:.0f} us; "
                   f"target 1x: {r['rtf']:.3f} of it")
     return 0

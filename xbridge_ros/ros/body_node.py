@@ -20,7 +20,8 @@ loop) with the muscle in a ``muscle_node`` process (``mode:=mtu``,
    slack from the activity. No answer within ``muscle_timeout_s`` -> one clear error
    line, the recording is closed, exit 1 (never a deadlock). The echoed MTU length must
    equal L_k unless the fibre is slack: else the muscle ran on a stale length -> error;
-4. apply F_k over the step (MuJoCo), publish the body state stamped t_{k+1}.
+4. apply F_k over the step (MuJoCo); the body state stamped t_{k+1} (and the recording's
+   row of step k) is published after the /clock of step k + 1, while the muscle runs it.
 
 A non-finite force or Ia -> error, exit 1. Topics (relative names; SI units):
 ``body/joint_states`` (sensor_msgs/JointState: ``hop_z`` torso height m / velocity m/s /
@@ -163,6 +164,7 @@ def _make_node_class():
             self.wall_s = 0.0
             self.step_wait_s = 0.0
             self.physics_s = 0.0
+            self.publish_s = 0.0  # publishing the previous step's outputs, within the wait
             self._thread = threading.Thread(target=self._run, name="body_loop", daemon=True)
             self._thread.start()
 
@@ -277,10 +279,14 @@ def _make_node_class():
                 self._publish_clock(self.anchor_ns)
                 time.sleep(0.05)
             loop, n = self.loop, self.config.n_steps
-            rec = self.writer
             wall0 = time.perf_counter()
+            # the outputs of step k - 1 (body state, recording row) are published while
+            # the muscle runs step k: the same messages, off the loop's critical path
+            pending: tuple | None = None
             for k in range(n):
                 if self.stopping:
+                    if pending is not None:
+                        self._publish_outputs(*pending)
                     raise _Stopped
                 a, L, v = loop.commands()
                 self._f64(self._pub_act, a)
@@ -289,6 +295,11 @@ def _make_node_class():
                 t_ns = self.anchor_ns + (k + 1) * self.dt_ns
                 t_wait = time.perf_counter()
                 self._publish_clock(t_ns)
+                if pending is not None:
+                    t_pub = time.perf_counter()
+                    self._publish_outputs(*pending)
+                    pending = None
+                    self.publish_s += time.perf_counter() - t_pub
                 # the first answer may include the muscle's lazy start-up work (kernel
                 # loading): it gets the start-up timeout
                 timeout = self.muscle_timeout_s if k > 0 else self.first_step_timeout_s
@@ -321,20 +332,26 @@ def _make_node_class():
                 t_ph = time.perf_counter()
                 loop.advance(F, ia)
                 self.physics_s += time.perf_counter() - t_ph
-                self._publish_state(t_ns, loop.rows[-1])
-                if rec is not None:
-                    row = loop.rows[-1]
-                    items = {ROW_TOPIC: row}
-                    for topic, col in SIGNAL_TOPICS.items():
-                        x = row[RECORD_FIELDS.index(col)]
-                        items[topic] = bool(x) if col == "contact" else float(x)
-                    rec.write_many(t_ns, items)
+                # the state at t_{k+1}, read now (the next commands() may move the floor)
+                pending = (t_ns, loop.rows[-1], loop.hopper.state())
+            if pending is not None:
+                self._publish_outputs(*pending)
             self.wall_s = time.perf_counter() - wall0
 
-        def _publish_state(self, t_ns: int, row: tuple) -> None:
+        def _publish_outputs(self, t_ns: int, row: tuple, st: Any) -> None:
+            """Publish the body state of a step (stamped t_ns) and record its row."""
+            self._publish_state(t_ns, row, st)
+            rec = self.writer
+            if rec is not None:
+                items = {ROW_TOPIC: row}
+                for topic, col in SIGNAL_TOPICS.items():
+                    x = row[RECORD_FIELDS.index(col)]
+                    items[topic] = bool(x) if col == "contact" else float(x)
+                rec.write_many(t_ns, items)
+
+        def _publish_state(self, t_ns: int, row: tuple, st: Any) -> None:
             from builtin_interfaces.msg import Time
             r = dict(zip(RECORD_FIELDS, row))
-            st = self.loop.hopper.state()  # the state at t_{k+1}
             stamp = Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
             js = self._JointState()
             js.header.stamp = stamp
@@ -361,7 +378,7 @@ def _make_node_class():
             rtf = sim / self.wall_s if self.wall_s > 0 else float("nan")
             return (f"steps={n} sim_s={sim:.3f} wall_s={self.wall_s:.3f} "
                     f"real_time_factor={rtf:.3f} muscle_wait_s={self.step_wait_s:.3f} "
-                    f"physics_s={self.physics_s:.3f}")
+                    f"physics_s={self.physics_s:.3f} outputs_publish_s={self.publish_s:.3f}")
 
     return BodyNode
 
