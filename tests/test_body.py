@@ -21,11 +21,12 @@ from xbridge_ros.body.loop import (  # noqa: E402
 from xbridge_ros.body.muscles import (  # noqa: E402
     HillMTU,
     crossbridge_driver,
+    isometric_stress_N_per_m2,
     load_hopper_muscle,
     muscle_file,
 )
 from xbridge_ros.body.reflex import Reflex, ReflexParams  # noqa: E402
-from xbridge_ros.core.params import ParameterError  # noqa: E402
+from xbridge_ros.core.params import ParameterError, preset  # noqa: E402
 
 MUSCLE = load_hopper_muscle()
 
@@ -47,7 +48,11 @@ def test_shipped_files_are_found_and_consistent() -> None:
     h = Hopper()
     assert h.mtu_rest_length_m == pytest.approx(MUSCLE.rest_mtu_length_m, rel=1e-12)
     assert h.timestep_s == 1e-3
-    assert "PROVISIONAL" in MUSCLE.hs_params.description  # until skeletal_fast lands
+    # the fitted preset of issue 15, at its recommended step, ~412 N isometric
+    assert MUSCLE.hs_params == preset("skeletal_fast")
+    assert MUSCLE.dt_s == preset("skeletal_fast").recommended_dt_s == 1e-4
+    assert MUSCLE.cross_section_area_m2 * isometric_stress_N_per_m2(
+        MUSCLE.hs_params, MUSCLE.dt_s) == pytest.approx(412.0, rel=0.01)
 
 
 def test_mtu_geometry_and_force_direction() -> None:

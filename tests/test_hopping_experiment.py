@@ -18,6 +18,7 @@ from xbridge_ros.body.hopping_experiment import (  # noqa: E402
 from xbridge_ros.body.loop import RECORD_FIELDS  # noqa: E402
 from xbridge_ros.cli.experiment import EXTENSION_EXPERIMENTS  # noqa: E402
 from xbridge_ros.cli.main import build_parser  # noqa: E402
+from xbridge_ros.core.params import preset  # noqa: E402
 
 
 def synthetic(n_hops: int = 3, period_n: int = 100, dt: float = 1e-3) -> dict:
@@ -73,13 +74,23 @@ def test_experiment_is_registered_and_writes_its_files(tmp_path: Path) -> None:
         assert st["n_hops"] == 0 and st["mean_height_m"] is None  # 0.5 s: before a hop
         assert data["muscles"][m]["real_time_factor"] > 0
         assert data["muscles"][m]["perturbation"]["drop_time_s"] >= 0.3
-    assert "PROVISIONAL" in data["hopper_muscle"]["description"]
+    assert data["hopper_muscle"]["description"] == preset("skeletal_fast").description
     # single landings at the same activation: the landing stretches the muscle and its
-    # force rises, more after the higher drop (faster stretch), in both muscles
+    # force rises in both muscles
+    ld = {m: data["muscles"][m]["landings"] for m in ("crossbridge", "hill")}
     for m in ("crossbridge", "hill"):
-        ld = data["muscles"][m]["landings"]
-        low, high = ld["drop"], ld["drop_2cm_higher"]
+        low, high = ld[m]["drop"], ld[m]["drop_2cm_higher"]
         assert low["activation_at_touchdown"] == high["activation_at_touchdown"] == 0.2
         assert high["touchdown_velocity_m_per_s"] < low["touchdown_velocity_m_per_s"] < 0
-        assert high["force_rise_20ms_N"] > low["force_rise_20ms_N"] > 1.0
+        assert min(low["force_rise_20ms_N"], high["force_rise_20ms_N"]) > 1.0
         assert low["stretch_5ms_m"] > 0
+    # the Hill muscle's eccentric force-velocity branch: more force after the higher drop
+    # (faster stretch). The fitted cross-bridge preset had no lengthening target and its
+    # lengthening force barely rises above isometric (docs/fitting.md: 1.04 F_iso at
+    # 0.5 L0/s) and gives way within ~10 ms at ~1 L0/s, so after the faster stretch its
+    # 20 ms force rise is *not* larger (docs/hopping.md); what holds is that it stays
+    # below the Hill muscle's in both landings.
+    hl, hh = ld["hill"]["drop"], ld["hill"]["drop_2cm_higher"]
+    assert hh["force_rise_20ms_N"] > hl["force_rise_20ms_N"]
+    for name in ("drop", "drop_2cm_higher"):
+        assert ld["crossbridge"][name]["force_rise_20ms_N"] < ld["hill"][name]["force_rise_20ms_N"]

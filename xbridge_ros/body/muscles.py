@@ -21,8 +21,8 @@ negative bridge force), ``fiber_length_m`` and ``ia_rate_spikes_per_s`` (spikes/
   differs.
 
 The muscle's parameters are defined in ONE place, ``config/models/hopper_muscle.yaml``
-(:func:`load_hopper_muscle`); it is PROVISIONAL until the fitted ``skeletal_fast``
-preset lands (see that file and docs/hopping.md).
+(:func:`load_hopper_muscle`): the fitted ``skeletal_fast`` preset at its recommended step
+of 0.1 ms (see that file and docs/hopping.md).
 """
 
 from __future__ import annotations
