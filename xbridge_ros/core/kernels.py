@@ -689,6 +689,10 @@ def run_cells(S, C, fa, cmd, out):
     return -1
 
 
+#: spindle.afferent_rates compiled: the same source, the same operations
+afferent_rates = _jit(_afferent_rates_py)
+
+
 @_jit
 def run_held_cells(S, C, fa, cmd, out):
     """run_cells with the inputs of every step held: fa, cmd (N,); T = out.shape[0] steps,
@@ -711,7 +715,8 @@ def run_held_cells(S, C, fa, cmd, out):
 
 
 @_jit
-def run_spindle_cells(S, C, fa, L_muscle, L_ref, gain, a, dt, F_prev, yank, out):
+def run_spindle_cells(S, C, fa, L_muscle, L_ref, gain, a, dt, F_prev, yank, k_aff, out,
+                      aff):
     """The steps of spindle.SpindleBatch.run_held: T = L_muscle.shape[0] steps of n
     spindles (L_muscle (T, n), nm), fibers in S (bag cells 0..n-1, chain n..2n-1)
     with activations fa (2n,) held.
@@ -719,7 +724,9 @@ def run_spindle_cells(S, C, fa, L_muscle, L_ref, gain, a, dt, F_prev, yank, out)
     Per step and spindle the intrafusal length L_ref + gain (L_muscle - L_ref) of both
     fibers, the fiber steps (run_cells; outputs into out (T, 2n, N_OUT)), then the yank
     filter on the bag force F, as SpindleBatch.step: yank <- yank + a ((F - F_prev) / dt
-    - yank), F_prev <- F. In place in S, F_prev and yank on success only. Returns -1;
+    - yank), F_prev <- F; after the last step its afferents (spindle.afferent_rates with
+    the constants k_aff) into aff (5, n): yank, D, S, Ia, II. In place in S, F_prev and
+    yank on success only. Returns -1;
     -2 when a muscle length is not finite or maps to an intrafusal length that is not a
     finite length > 0 (the model's validating path then says which); or the first
     failing fiber.
@@ -754,11 +761,10 @@ def run_spindle_cells(S, C, fa, L_muscle, L_ref, gain, a, dt, F_prev, yank, out)
         yank[i] = y
         F_prev[i] = Fp
     S[:, :] = S2
+    r = afferent_rates(out[T - 1, :n, 0], out[T - 1, n:, 0], yank, k_aff)
+    for j in range(5):
+        aff[j, :] = r[j]
     return -1
-
-
-#: spindle.afferent_rates compiled: the same source, the same operations
-afferent_rates = _jit(_afferent_rates_py)
 
 
 # ----------------------------------------------------------- after every kernel

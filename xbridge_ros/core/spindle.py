@@ -405,6 +405,7 @@ class SpindleBatch:
         self._fibers = HalfSarcomereBatch(fiber_params, 2 * n,
                                           np.tile(self._intrafusal(L_muscle), 2))
         self._fa_cache: tuple[tuple[Any, Any], np.ndarray] | None = None
+        self._gain_cache: tuple[float, np.ndarray] | None = None
         self.reset()
 
     # ---------------------------------------------------------------- set-up
@@ -485,7 +486,7 @@ class SpindleBatch:
         n = self.n_spindles
         F_bag = res.force[:n]
         y_raw = (F_bag - self._F_prev) / dt
-        a = dt / (self._tau + dt)
+        a = self._yank_gain(dt)
         self._yank_f = self._yank_f + a * (y_raw - self._yank_f)
         self._F_prev = F_bag.copy()
         self._last = self._outputs(res, self._yank_f)
@@ -516,15 +517,17 @@ class SpindleBatch:
         if fibers.backend == "numba":  # one kernel call; it checks the lengths
             impl = fibers._impl
             out = np.empty((T, 2 * n, impl._kern.N_OUT))
+            aff = np.empty((5, n))
             st = impl._kern.run_spindle_cells(
                 impl.S, impl.constants(dt), f_act, Lm, self._Lref, self._gain,
-                dt / (self._tau + dt), dt, self._F_prev, self._yank_f, out)
+                self._yank_gain(dt), dt, self._F_prev, self._yank_f, self._afferent_k, out,
+                aff)
             if st == -1:
                 rows = out[T - 1]
                 fibers._book_held(dt, T, rows)
                 self._last = self._outputs(
                     _Rows(fibers.time_s, rows[:, 0].copy(), rows[:, 5].copy(),
-                          rows[:, 6] != 0), self._yank_f, impl._kern.afferent_rates)
+                          rows[:, 6] != 0), self._yank_f, aff)
                 return self._last
             if st >= 0:
                 raise ModelInputError(no_root_message(st))
@@ -535,7 +538,7 @@ class SpindleBatch:
         res = fibers.run(dt, np.broadcast_to(f_act, (T, 2 * n)),
                          np.concatenate([L, L], axis=1))  # validates first
         F_bag = res["force"][:, :n]
-        a = (dt / (self._tau + dt)).tolist()
+        a = self._yank_gain(dt).tolist()
         yank, F_prev = self._yank_f.tolist(), self._F_prev.tolist()
         # the filter of step() one step at a time, with Python floats (the same IEEE
         # double operations as numpy's on (N,) arrays, without their per-call cost)
@@ -549,6 +552,13 @@ class SpindleBatch:
         self._F_prev = F_bag[-1].copy()
         self._last = self._outputs(fibers.last, self._yank_f)
         return self._last
+
+    def _yank_gain(self, dt: float) -> np.ndarray:
+        """dt / (tau + dt), the yank filter's gain per spindle (of the last dt, kept)."""
+        cached = self._gain_cache
+        if cached is None or cached[0] != dt:
+            cached = self._gain_cache = (dt, dt / (self._tau + dt))
+        return cached[1]
 
     def _fusimotor_activation(self, gamma_dynamic: Any, gamma_static: Any) -> np.ndarray:
         """The fibers' activations (2N,) of validated fusimotor drives (the last pair of
@@ -565,14 +575,14 @@ class SpindleBatch:
             self._fa_cache = (key, f_act)
         return f_act
 
-    def _outputs(self, res: Any, yank_f: np.ndarray, rates: Any = afferent_rates
-                 ) -> SpindleBatchOutput:
+    def _outputs(self, res: Any, yank_f: np.ndarray, aff: Any = None) -> SpindleBatchOutput:
         """The outputs of the fibers' step result res (time_s, force, hs_length, slack of
-        the 2N fibers) and the filtered yank; rates: :func:`afferent_rates` or its
-        compiled form."""
+        the 2N fibers) and the filtered yank; aff: their :func:`afferent_rates` if known."""
         n = self.n_spindles
         F_bag, F_chain = res.force[:n], res.force[n:]
-        yank, D, S, ia, ii = rates(F_bag, F_chain, yank_f, self._afferent_k)
+        if aff is None:
+            aff = afferent_rates(F_bag, F_chain, yank_f, self._afferent_k)
+        yank, D, S, ia, ii = aff
         out = _new_object(SpindleBatchOutput)  # the frozen dataclass without its __init__
         _set_attr(out, "__dict__", dict(
             time_s=res.time_s, ia_rate_spikes_per_s=ia, ii_rate_spikes_per_s=ii,
