@@ -52,6 +52,9 @@ from .force_control import (
 from .model import HalfSarcomere, ModelInputError
 from .params import HalfSarcomereParams, ParameterError, preset
 
+_new_object = object.__new__
+_set_attr = object.__setattr__
+
 __all__ = [
     "DEGROOTE_C1", "DEGROOTE_C2", "DEGROOTE_C3", "ISOMETRIC_STRESS_N_PER_M2",
     "MuscleTendonStepResult", "MuscleTendonUnit", "TENDON_KINDS", "TendonParams",
@@ -388,7 +391,8 @@ class MuscleTendonUnit:
         """The result of a fibre step r (a StepResult) without a tendon at MTU length Lm (m)."""
         A = self.area_m2
         F = r.force * A
-        return MuscleTendonStepResult(
+        out = _new_object(MuscleTendonStepResult)  # the frozen dataclass without __init__
+        _set_attr(out, "__dict__", dict(
             time_s=r.time_s, force_N=F, fiber_force_N=F, tendon_force_N=F,
             residual_N=0.0, stress_N_per_m2=r.force, force_active_N=r.force_active * A,
             force_passive_N=r.force_passive * A,
@@ -397,7 +401,8 @@ class MuscleTendonUnit:
             fiber_length_m=r.hs_length * self._nm_to_m, tendon_length_m=0.0,
             tendon_strain=0.0, hs_length_nm=r.hs_length, hs_cmd_length_nm=r.cmd_length,
             f_bound=r.f_bound, f_overlap=r.f_overlap, f_act=r.f_act, fiber_slack=r.slack,
-            tendon_slack=False, converged=True, n_trials=1)
+            tendon_slack=False, converged=True, n_trials=1))
+        return out
 
     def run_held(self, dt_s: float, f_act: float, mtu_length_m: float, n_steps: int
                  ) -> tuple[MuscleTendonStepResult, np.ndarray]:

@@ -508,7 +508,11 @@ class SpindleBatch:
         """
         f_act = self._fusimotor_activation(gamma_dynamic, gamma_static)
         n = self.n_spindles
-        Lm = check.series(length_nm, "length_nm", n)
+        if n == 1 and type(length_nm) is np.ndarray and length_nm.ndim == 1 \
+                and length_nm.dtype == np.float64:
+            Lm = length_nm.reshape(-1, 1)  # a view: read only (its values are checked below)
+        else:
+            Lm = check.series(length_nm, "length_nm", n)
         T = Lm.shape[0]
         if T == 0:
             raise ModelInputError("length_nm: run_held needs at least one step")
@@ -525,9 +529,9 @@ class SpindleBatch:
             if st == -1:
                 rows = out[T - 1]
                 fibers._book_held(dt, T, rows)
-                self._last = self._outputs(
-                    _Rows(fibers.time_s, rows[:, 0].copy(), rows[:, 5].copy(),
-                          rows[:, 6] != 0), self._yank_f, aff)
+                # views of this call's own arrays: no copies needed
+                self._last = self._outputs(_Rows(fibers.time_s, rows[:, 0], rows[:, 5],
+                                                 rows[:, 6] != 0), self._yank_f, aff, False)
                 return self._last
             if st >= 0:
                 raise ModelInputError(no_root_message(st))
@@ -575,21 +579,25 @@ class SpindleBatch:
             self._fa_cache = (key, f_act)
         return f_act
 
-    def _outputs(self, res: Any, yank_f: np.ndarray, aff: Any = None) -> SpindleBatchOutput:
+    def _outputs(self, res: Any, yank_f: np.ndarray, aff: Any = None, copy: bool = True
+                 ) -> SpindleBatchOutput:
         """The outputs of the fibers' step result res (time_s, force, hs_length, slack of
-        the 2N fibers) and the filtered yank; aff: their :func:`afferent_rates` if known."""
+        the 2N fibers) and the filtered yank; aff: their :func:`afferent_rates` if known;
+        copy=False: res's arrays are the caller's own, used as they are."""
         n = self.n_spindles
         F_bag, F_chain = res.force[:n], res.force[n:]
         if aff is None:
             aff = afferent_rates(F_bag, F_chain, yank_f, self._afferent_k)
         yank, D, S, ia, ii = aff
+        L, slack = res.hs_length, res.slack
+        if copy:
+            F_bag, F_chain, L, slack = F_bag.copy(), F_chain.copy(), L.copy(), slack.copy()
         out = _new_object(SpindleBatchOutput)  # the frozen dataclass without its __init__
         _set_attr(out, "__dict__", dict(
             time_s=res.time_s, ia_rate_spikes_per_s=ia, ii_rate_spikes_per_s=ii,
-            bag_force=F_bag.copy(), chain_force=F_chain.copy(), bag_yank=yank,
-            dynamic_drive=D, static_drive=S, bag_length=res.hs_length[:n].copy(),
-            chain_length=res.hs_length[n:].copy(), bag_slack=res.slack[:n].copy(),
-            chain_slack=res.slack[n:].copy()))
+            bag_force=F_bag, chain_force=F_chain, bag_yank=yank, dynamic_drive=D,
+            static_drive=S, bag_length=L[:n], chain_length=L[n:], bag_slack=slack[:n],
+            chain_slack=slack[n:]))
         return out
 
     def settle(self, duration_s: float = 3.0, dt_s: float = 1e-3,
