@@ -35,6 +35,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..core.driver import DriverConfig, MuscleDriver
 from ..core.hill import HillMuscle
 from ..core.model import HalfSarcomere, ModelInputError
@@ -315,7 +317,7 @@ class HillMTU:
         held = self._commands(commands)
         L_nm = held["mtu_length_m"] / self._to_m
         return self._advance(dt_s, n, held,
-                             self._spindle.run_held(dt_s, [L_nm] * n, 0.0, 0.0))
+                             self._spindle.run_held(dt_s, np.full(n, L_nm), 0.0, 0.0))
 
     def _commands(self, commands: Mapping[str, Any] | None) -> dict[str, float]:
         held = dict(self._held)
