@@ -189,3 +189,19 @@ def test_non_finite_force_stops_the_loop_with_a_clear_error() -> None:
         loop.advance(float("nan"), 0.0)
     with pytest.raises(ParameterError, match="whole number"):
         BodyLoop(LoopConfig(loop_dt_s=1.5e-3), MUSCLE.dt_s * 7)
+
+
+def test_physics_substeps_in_one_call_equal_single_steps() -> None:
+    """Hopper.step(F, n) runs mj_step with nstep = n: the state of n single mj_steps."""
+    import mujoco
+
+    a, b = Hopper(initial_height_m=0.3), Hopper(initial_height_m=0.3)
+    for k in range(400):
+        F = 300.0 if k % 50 < 20 else 0.0
+        a.step(F, 3)
+        b.data.ctrl[b._ids["muscle"]] = -F
+        for _ in range(3):
+            mujoco.mj_step(b.model, b.data)
+        mujoco.mj_forward(b.model, b.data)
+    assert np.array_equal(a.data.qpos, b.data.qpos) and np.array_equal(a.data.qvel, b.data.qvel)
+    assert a.state() == b.state()

@@ -222,6 +222,7 @@ class Hopper:
         if not math.isfinite(F):
             raise ParameterError(f"muscle force {muscle_force_N!r} N is not finite")
         self.data.ctrl[self._ids["muscle"]] = -F
-        for _ in range(int(n_substeps)):
-            self._mj.mj_step(self.model, self.data)
+        n = int(n_substeps)
+        if n > 0:  # mj_step repeated n times in C (nstep), as n calls
+            self._mj.mj_step(self.model, self.data, n)
         self._mj.mj_forward(self.model, self.data)
