@@ -332,8 +332,7 @@ class SpindleBatchOutput:
         out: dict[str, Any] = {"time_s": self.time_s}
         d = self.__dict__
         for k in _ARRAY_FIELDS:
-            v = d[k]
-            out[k] = bool(v[i]) if v.dtype == bool else float(v[i])
+            out[k] = d[k].item(i)  # a Python float, or bool for the slack arrays
         # the frozen dataclass's fields, set at once (its __init__ costs as much again)
         res = _new_object(SpindleOutput)
         _set_attr(res, "__dict__", out)
