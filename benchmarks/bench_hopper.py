@@ -12,7 +12,8 @@ Baselines in the same process: the cross-bridge MTU without the spindle, and MuJ
 Live (two processes, ``muscle_node`` + ``body_node`` on a private DDS domain): the body
 node's real-time factor at 1 kHz, its time waiting for the muscle per step, the muscle's
 tick work (from its summary line) and the rest of the wait (transport: DDS, executors).
-Targets (issue 16): live >= 1x real time, offline >= 100x.
+Also the live loop's floor: the same two nodes with a muscle of one cheap model step per
+loop step (its model work ~5 us). Targets (issue 16): live >= 1x real time, offline >= 100x.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -88,8 +90,33 @@ def mujoco_alone(n: int = 20000) -> float:
     return (time.perf_counter() - t) / n * 1e6
 
 
-def live(duration_s: float) -> dict[str, float] | None:
-    """Run body_node + muscle_node once; parse their summary lines."""
+#: A muscle of one cheap model step per loop step (thesis preset at dt 1 ms, the same
+#: geometry and spindle): the live loop's floor without the muscle's model work.
+FLOOR_MUSCLE = """params:
+  preset: thesis
+muscle:
+  dt_s: 0.001
+  n_half_sarcomeres_in_series: 100000.0
+  cross_section_area_m2: 0.00255
+  spindle_settle_s: 3.0
+"""
+
+
+def body_alone(duration_s: float) -> float:
+    """The loop's body side alone (BodyLoop: hopper, reflex, records) with a constant
+    muscle force and no muscle, us per loop step: the floor of the offline loop."""
+    loop = BodyLoop(LoopConfig(duration_s=duration_s), 1e-4)
+    n = loop.config.n_steps
+    t = time.perf_counter()
+    for _ in range(n):
+        loop.commands()
+        loop.advance(80.0, 0.0)
+    return (time.perf_counter() - t) / n * 1e6
+
+
+def live(duration_s: float, muscle_path: Path | None = None) -> dict[str, float] | None:
+    """Run body_node + muscle_node once (the shipped muscle, or the file muscle_path);
+    parse their summary lines."""
     bin_dir = Path(sys.executable).parent
     mn, bn = bin_dir / "muscle_node", bin_dir / "body_node"
     if not (mn.exists() and bn.exists()):
@@ -97,13 +124,15 @@ def live(duration_s: float) -> dict[str, float] | None:
         return None
     env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    hm = load_hopper_muscle()
+    path = muscle_path if muscle_path is not None else muscle_file()
+    hm = load_hopper_muscle(path)
     ns = ["--ros-args", "-r", "__ns:=/bench_hop"]
     muscle = subprocess.Popen([str(mn), *ns, *ros_args(muscle_node_parameters(
-        hm, 1e-3, muscle_file()))], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        hm, 1e-3, path))], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True, env=env)
     try:
-        body = subprocess.run([str(bn), *ns, "-p", f"duration_s:={float(duration_s)!r}"],
+        body = subprocess.run([str(bn), *ns, "-p", f"duration_s:={float(duration_s)!r}",
+                               "-p", f"muscle_file:={path}"],
                               capture_output=True, text=True, env=env, timeout=600)
     finally:
         muscle.send_signal(2)
@@ -143,11 +172,23 @@ def main() -> int:
               f"muscle {r['muscle_us']:8.1f} + physics {r['physics_us']:5.1f} + rest "
               f"{r['rest_us']:5.1f} us")
     xb = rows["crossbridge"]
+    base_body = body_alone(dur)
+    print(f"  floor: the body side alone (BodyLoop, no muscle) {base_body:.1f} us per loop "
+          f"step = {1e3 / base_body:.0f}x real time at most")
     print(f"  baseline: MuJoCo alone {base_mj:.1f} us per loop step; the spindle is "
           f"{(xb['muscle_us'] - rows['crossbridge_no_spindle']['muscle_us']) / xb['muscle_us']:.0%}"
           f" of the cross-bridge muscle's cost; offline target 100x: "
           f"{xb['rtf'] / 100:.3f} of it")
     if not a.no_live:
+        with tempfile.TemporaryDirectory() as tmp:
+            floor_path = Path(tmp) / "floor_muscle.yaml"
+            floor_path.write_text(FLOOR_MUSCLE)
+            r = live(dur, floor_path)
+        if r is not None:
+            print(f"live floor (the same loop, a muscle of one thesis step of 1 ms per loop "
+                  f"step): real-time factor {r['rtf']:.3f}x; per step {r['step_us']:.0f} us, "
+                  f"muscle tick work {r['muscle_tick_us']:.0f} us, transport "
+                  f"{r['transport_us']:.0f} us")
         r = live(dur)
         if r is not None:
             print(f"live closed loop (body_node + muscle_node, 1 kHz, {dur:g} s): real-time "
