@@ -183,3 +183,24 @@ def test_hill_mtu_run_held_equals_steps(backend):
             ref = one.step(DT)
         _equal(block.run_held(DT, SUB, cmd), ref, f"hill block {k}")
     _equal(block.get_state(), one.get_state())
+
+
+@pytest.mark.skipif(not numba_available(), reason="needs numba")
+def test_a_changed_afferent_function_flushes_the_kernel_cache(monkeypatch):
+    """run_spindle_cells compiles spindle.afferent_rates in; numba's cache of kernels.py
+    does not see a change of spindle.py, so the kernels check a digest of it."""
+    from xbridge_ros.core import kernels
+
+    assert kernels._frozen_afferent_digest() == kernels.AFFERENT_CODE_DIGEST
+    assert kernels._flush_stale_cache() is False
+    flushed = []
+
+    class FakeCache:
+        def flush(self):
+            flushed.append(1)
+
+    for obj in vars(kernels).values():
+        if hasattr(obj, "_cache") and hasattr(obj, "py_func"):
+            monkeypatch.setattr(obj, "_cache", FakeCache())
+    monkeypatch.setattr(kernels, "AFFERENT_CODE_DIGEST", kernels.AFFERENT_CODE_DIGEST + 1)
+    assert kernels._flush_stale_cache() is True and flushed

@@ -34,6 +34,9 @@ raises).
 
 from __future__ import annotations
 
+import hashlib
+import inspect
+import marshal
 import math
 
 import numpy as np
@@ -608,10 +611,32 @@ def _frozen():
             S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT)
 
 
+def _code_digest(fn) -> int:
+    """A digest of a function's source (of its bytecode where the source is not there)."""
+    try:
+        text = inspect.getsource(fn).encode()
+    except (OSError, TypeError):  # pragma: no cover - no source files
+        text = marshal.dumps(fn.__code__)
+    return int(hashlib.sha256(text).hexdigest()[:15], 16)
+
+
+#: The digest of spindle.afferent_rates, which run_spindle_cells compiles in: numba's
+#: on-disk cache of this module is keyed on this file only, so a change of that
+#: function elsewhere must flush it too (see _flush_stale_cache).
+AFFERENT_CODE_DIGEST = _code_digest(_afferent_rates_py)
+
+
+@_jit
+def _frozen_afferent_digest():
+    """AFFERENT_CODE_DIGEST as this module's compiled code has it."""
+    return AFFERENT_CODE_DIGEST
+
+
 def _flush_stale_cache() -> bool:
     """Flush the on-disk cache of every kernel here if it was compiled against other
-    shared numbers than numerics' (True when it was); before anything else compiles."""
-    if _frozen() == fingerprint():
+    shared numbers than numerics', or another spindle.afferent_rates (True when it
+    was); before anything else compiles."""
+    if _frozen() == fingerprint() and _frozen_afferent_digest() == AFFERENT_CODE_DIGEST:
         return False
     for obj in list(globals().values()):
         cache = getattr(obj, "_cache", None)
