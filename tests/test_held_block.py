@@ -204,3 +204,34 @@ def test_a_changed_afferent_function_flushes_the_kernel_cache(monkeypatch):
             monkeypatch.setattr(obj, "_cache", FakeCache())
     monkeypatch.setattr(kernels, "AFFERENT_CODE_DIGEST", kernels.AFFERENT_CODE_DIGEST + 1)
     assert kernels._flush_stale_cache() is True and flushed
+
+
+def test_batch_run_held_equals_steps_through_slack_and_the_minimum_length(backend):
+    from xbridge_ros.core.model import HalfSarcomere, HalfSarcomereBatch
+
+    params = [preset("skeletal_fast"), preset("thesis"), preset("thesis_passive")]
+    a, b = HalfSarcomereBatch(params), HalfSarcomereBatch(params)
+    one, blk = HalfSarcomere("skeletal_fast"), HalfSarcomere("skeletal_fast")
+    L = np.array([1160.0, 1160.0, 1160.0])
+    slack = np.zeros(3)
+    for k in range(80):
+        fa = np.array([1.0, 0.6, 0.3]) if k < 50 else np.array([0.0, 0.1, 0.2])
+        L = L - (np.array([25.0, 8.0, 3.0]) if 20 <= k < 40 else 0.0)  # fast: slack
+        L = np.maximum(L, 700.0)  # below the minimum length (815 nm) for the first cell
+        for _ in range(SUB):
+            ref = a.step(DT, fa, L)
+            slack += ref.slack
+        got = b.run_held(DT, fa, L, SUB)
+        assert np.array_equal(got[-1], ref.hs_length)
+        r1 = None
+        for _ in range(SUB):
+            r1 = one.step(DT, float(fa[0]), float(L[0]))
+        r2, lengths = blk.run_held(DT, float(fa[0]), float(L[0]), SUB)
+        assert r2 == r1 and lengths[-1] == r1.hs_length
+    assert np.all(slack > 100)  # slack phases in every cell (and the 815 nm floor in cell 0)
+    _equal(b.get_state(), a.get_state())
+    _equal(blk.get_state(), one.get_state())
+    for f in ("force", "force_active", "f_bound", "hs_length", "cmd_length", "f_act",
+              "slack"):
+        assert np.array_equal(getattr(b.last, f), getattr(a.last, f)), f
+    assert b.last.time_s == a.last.time_s and blk.last == one.last

@@ -498,9 +498,10 @@ class SpindleBatch:
         drives held; returns the last step's outputs.
 
         The same as T calls of :meth:`step` (``length_nm[k]`` in call k, the same
-        drives in every call): outputs and final state are bit-identical. The fibers
-        run as one :meth:`HalfSarcomereBatch.run`, the yank filter step by step with
-        the float operations of :meth:`step`. ``length_nm`` has shape (T,) (the same
+        drives in every call): outputs and final state are bit-identical. With numba,
+        one kernel call (:func:`kernels.run_spindle_cells`); with numpy, the fibers run
+        as one :meth:`HalfSarcomereBatch.run`; the yank filter goes step by step with
+        the float operations of :meth:`step` in both. ``length_nm`` has shape (T,) (the same
         for every spindle) or (T, N), T >= 1. Every input is checked before the first
         step: invalid input raises :class:`ModelInputError` and leaves the state
         untouched.
