@@ -235,3 +235,22 @@ def test_batch_run_held_equals_steps_through_slack_and_the_minimum_length(backen
               "slack"):
         assert np.array_equal(getattr(b.last, f), getattr(a.last, f)), f
     assert b.last.time_s == a.last.time_s and blk.last == one.last
+
+
+@pytest.mark.skipif(not numba_available(), reason="needs numba")
+def test_compiled_afferent_rates_give_the_numpy_floats():
+    from xbridge_ros.core import kernels
+    from xbridge_ros.core.spindle import AFFERENT_FIELDS, SpindleParams, afferent_rates
+
+    rng = np.random.default_rng(3)
+    n = 4000
+    k = np.array([[getattr(SpindleParams(), f)] * n for f in AFFERENT_FIELDS])
+    k *= rng.uniform(0.5, 1.5, size=k.shape)
+    F_bag = rng.uniform(-2e4, 2e5, n)
+    F_chain = rng.uniform(-2e4, 2e5, n)
+    yank = rng.normal(0.0, 3e6, n)
+    ref = afferent_rates(F_bag, F_chain, yank, k)
+    got = kernels.afferent_rates(F_bag, F_chain, yank, k)
+    for r, g in zip(ref, got):
+        assert np.array_equal(r, g)
+    assert np.any(ref[3] == 0.0) and np.any(ref[3] > 0.0)  # both sides of the rectifier

@@ -405,6 +405,9 @@ class SpindleBatch:
                                           np.tile(self._intrafusal(L_muscle), 2))
         self._fa_cache: tuple[tuple[Any, Any], np.ndarray] | None = None
         self._gain_cache: tuple[float, np.ndarray] | None = None
+        # afferent_rates, compiled where the fibers are (the same floats, a third of the cost)
+        self._rates = self._fibers._impl._kern.afferent_rates \
+            if self._fibers.backend == "numba" else afferent_rates
         self.reset()
 
     # ---------------------------------------------------------------- set-up
@@ -475,11 +478,8 @@ class SpindleBatch:
         Scalars apply to every spindle; arrays have shape (N,). Invalid input
         raises :class:`ModelInputError` and leaves the state untouched.
         """
-        gd = self._gamma(gamma_dynamic, "gamma_dynamic")
-        gs = self._gamma(gamma_static, "gamma_static")
+        f_act = self._fusimotor_activation(gamma_dynamic, gamma_static)
         L = np.tile(self._intrafusal(self._muscle_lengths(length_nm, "length_nm")), 2)
-        g = np.concatenate([gd, gs])
-        f_act = np.clip(self._a0 + (1.0 - self._a0) * g, 0.0, 1.0)
         res = self._fibers.step(dt_s, f_act, L)   # validates dt_s before changing state
         dt = float(dt_s)
         n = self.n_spindles
@@ -587,7 +587,7 @@ class SpindleBatch:
         n = self.n_spindles
         F_bag, F_chain = res.force[:n], res.force[n:]
         if aff is None:
-            aff = afferent_rates(F_bag, F_chain, yank_f, self._afferent_k)
+            aff = self._rates(F_bag, F_chain, yank_f, self._afferent_k)
         yank, D, S, ia, ii = aff
         L, slack = res.hs_length, res.slack
         if copy:
@@ -689,7 +689,8 @@ class Spindle:
         """Advance by dt_s (s): muscle half-sarcomere length (nm), fusimotor drives (0..1)."""
         for name, value in (("length_nm", length_nm), ("gamma_dynamic", gamma_dynamic),
                             ("gamma_static", gamma_static)):
-            check.scalar(value, name)
+            if type(value) is not float:  # a float is a scalar
+                check.scalar(value, name)
         return self._batch.step(dt_s, length_nm, gamma_dynamic, gamma_static).spindle(0)
 
     def run_held(self, dt_s: float, length_nm: Any, gamma_dynamic: float = 0.0,
