@@ -21,11 +21,12 @@ from xbridge_ros.body.loop import (  # noqa: E402
 from xbridge_ros.body.muscles import (  # noqa: E402
     HillMTU,
     crossbridge_driver,
+    isometric_stress_N_per_m2,
     load_hopper_muscle,
     muscle_file,
 )
 from xbridge_ros.body.reflex import Reflex, ReflexParams  # noqa: E402
-from xbridge_ros.core.params import ParameterError  # noqa: E402
+from xbridge_ros.core.params import ParameterError, preset  # noqa: E402
 
 MUSCLE = load_hopper_muscle()
 
@@ -47,7 +48,11 @@ def test_shipped_files_are_found_and_consistent() -> None:
     h = Hopper()
     assert h.mtu_rest_length_m == pytest.approx(MUSCLE.rest_mtu_length_m, rel=1e-12)
     assert h.timestep_s == 1e-3
-    assert "PROVISIONAL" in MUSCLE.hs_params.description  # until skeletal_fast lands
+    # the fitted preset of issue 15, at its recommended step, ~412 N isometric
+    assert MUSCLE.hs_params == preset("skeletal_fast")
+    assert MUSCLE.dt_s == preset("skeletal_fast").recommended_dt_s == 1e-4
+    assert MUSCLE.cross_section_area_m2 * isometric_stress_N_per_m2(
+        MUSCLE.hs_params, MUSCLE.dt_s) == pytest.approx(412.0, rel=0.01)
 
 
 def test_mtu_geometry_and_force_direction() -> None:
@@ -184,3 +189,19 @@ def test_non_finite_force_stops_the_loop_with_a_clear_error() -> None:
         loop.advance(float("nan"), 0.0)
     with pytest.raises(ParameterError, match="whole number"):
         BodyLoop(LoopConfig(loop_dt_s=1.5e-3), MUSCLE.dt_s * 7)
+
+
+def test_physics_substeps_in_one_call_equal_single_steps() -> None:
+    """Hopper.step(F, n) runs mj_step with nstep = n: the state of n single mj_steps."""
+    import mujoco
+
+    a, b = Hopper(initial_height_m=0.3), Hopper(initial_height_m=0.3)
+    for k in range(400):
+        F = 300.0 if k % 50 < 20 else 0.0
+        a.step(F, 3)
+        b.data.ctrl[b._ids["muscle"]] = -F
+        for _ in range(3):
+            mujoco.mj_step(b.model, b.data)
+        mujoco.mj_forward(b.model, b.data)
+    assert np.array_equal(a.data.qpos, b.data.qpos) and np.array_equal(a.data.qvel, b.data.qvel)
+    assert a.state() == b.state()

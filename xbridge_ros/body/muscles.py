@@ -21,8 +21,8 @@ negative bridge force), ``fiber_length_m`` and ``ia_rate_spikes_per_s`` (spikes/
   differs.
 
 The muscle's parameters are defined in ONE place, ``config/models/hopper_muscle.yaml``
-(:func:`load_hopper_muscle`); it is PROVISIONAL until the fitted ``skeletal_fast``
-preset lands (see that file and docs/hopping.md).
+(:func:`load_hopper_muscle`): the fitted ``skeletal_fast`` preset at its recommended step
+of 0.1 ms (see that file and docs/hopping.md).
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ..core.driver import DriverConfig, MuscleDriver
 from ..core.hill import HillMuscle
@@ -300,6 +302,24 @@ class HillMTU:
 
     def step(self, dt_s: float, commands: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """Advance by dt_s (s) with the given commands (others held)."""
+        held = self._commands(commands)
+        L_nm = held["mtu_length_m"] / self._to_m
+        return self._advance(dt_s, 1, held, self._spindle.step(dt_s, L_nm, 0.0, 0.0))
+
+    def run_held(self, dt_s: float, n_steps: int,
+                 commands: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """``n_steps`` steps of dt_s (s) with the commands (others held) applied from the
+        first; the last step's outputs, bit-identical to :meth:`step` (dt_s, commands)
+        and n_steps - 1 :meth:`step` (dt_s) (the spindle as one :meth:`Spindle.run_held`)."""
+        n = int(n_steps)
+        if n < 1:
+            raise ModelInputError(f"n_steps={n_steps!r} must be >= 1")
+        held = self._commands(commands)
+        L_nm = held["mtu_length_m"] / self._to_m
+        return self._advance(dt_s, n, held,
+                             self._spindle.run_held(dt_s, np.full(n, L_nm), 0.0, 0.0))
+
+    def _commands(self, commands: Mapping[str, Any] | None) -> dict[str, float]:
         held = dict(self._held)
         for name, value in (commands or {}).items():
             if name not in held:
@@ -316,12 +336,15 @@ class HillMTU:
             if name == "mtu_length_m" and not v > 0:
                 raise ModelInputError(f"command mtu_length_m={value!r} must be a length > 0")
             held[name] = v
+        return held
+
+    def _advance(self, dt_s: float, n: int, held: dict[str, float], sp: Any) -> dict[str, Any]:
+        """Book n steps with the held commands; sp: the spindle's output of the last."""
         L_nm = held["mtu_length_m"] / self._to_m
         v_short = -held["mtu_velocity_m_per_s"] / (self._L0 * self._to_m)  # L0/s, + shortening
         stress = float(self.hill.stress(held["activation"], L_nm, v_short))
-        sp = self._spindle.step(dt_s, L_nm, 0.0, 0.0)
         self._held = held
-        self._steps += 1
+        self._steps += n
         self._t = self._steps * float(dt_s)
         self._last = {"time_s": self._t, "force": stress * self._area,
                       "stress_N_per_m2": stress, "f_act": held["activation"],

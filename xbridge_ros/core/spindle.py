@@ -37,12 +37,13 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from . import validation as check
 from .model import HalfSarcomereBatch, ModelInputError
+from .numerics import no_root_message
 from .params import HalfSarcomereParams, ParameterError, preset
 
 #: Default factor applied to every attachment and detachment rate of the bag fiber.
@@ -277,6 +278,38 @@ class SpindleOutput:
     chain_slack: bool
 
 
+#: The afferent constants of :func:`afferent_rates` (the rows of its ``k``): SpindleParams
+#: fields.
+AFFERENT_FIELDS = (
+    "dynamic_threshold_bag_N_per_m2", "static_threshold_chain_N_per_m2",
+    "k_dynamic_bag_spikes_per_s_per_N_per_m2", "k_yank_bag_spikes_per_s_per_N_per_m2_per_s",
+    "yank_threshold_N_per_m2_per_s", "k_static_chain_spikes_per_s_per_N_per_m2",
+    "ia_occlusion_factor", "ia_threshold_spikes_per_s",
+    "ii_k_chain_spikes_per_s_per_N_per_m2", "ii_k_bag_spikes_per_s_per_N_per_m2",
+    "ii_threshold_spikes_per_s", "max_rate_spikes_per_s")
+
+
+def afferent_rates(F_bag: np.ndarray, F_chain: np.ndarray, yank_f: np.ndarray,
+                   k: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(yank, D, S, Ia, II) of N spindles (the module doc's formulas), arrays (N,).
+
+    F_bag, F_chain: fiber forces, N m^-2; yank_f: the filtered yank, N m^-2 s^-1; k:
+    (12, N) constants, rows :data:`AFFERENT_FIELDS`. Plain array code that numba
+    compiles too (``kernels.afferent_rates``): the same operations, the same floats.
+    """
+    yank = np.maximum(0.0, yank_f)
+    bag_above = np.maximum(0.0, F_bag - k[0])
+    chain_above = np.maximum(0.0, F_chain - k[1])
+    D = k[2] * bag_above + k[3] * np.maximum(0.0, yank - k[4])
+    S = k[5] * chain_above
+    ia = np.maximum(D, S) + k[6] * np.minimum(D, S) - k[7]
+    ii = k[8] * chain_above + k[9] * bag_above - k[10]
+    # rectify (a NaN, impossible with valid fiber forces, would also map to 0) and saturate
+    ia = np.minimum(np.where(ia > 0.0, ia, 0.0), k[11])
+    ii = np.minimum(np.where(ii > 0.0, ii, 0.0), k[11])
+    return yank, D, S, ia, ii
+
+
 @dataclass(frozen=True)
 class SpindleBatchOutput:
     """Outputs of one step of N spindles: arrays of shape (N,), fields as SpindleOutput."""
@@ -296,13 +329,28 @@ class SpindleBatchOutput:
 
     def spindle(self, i: int) -> SpindleOutput:
         """The outputs of spindle i."""
-        kw = {f.name: getattr(self, f.name) for f in fields(self)}
         out: dict[str, Any] = {"time_s": self.time_s}
-        for k, v in kw.items():
-            if k == "time_s":
-                continue
-            out[k] = bool(v[i]) if v.dtype == bool else float(v[i])
-        return SpindleOutput(**out)
+        d = self.__dict__
+        for k in _ARRAY_FIELDS:
+            out[k] = d[k].item(i)  # a Python float, or bool for the slack arrays
+        # the frozen dataclass's fields, set at once (its __init__ costs as much again)
+        res = _new_object(SpindleOutput)
+        _set_attr(res, "__dict__", out)
+        return res
+
+
+_ARRAY_FIELDS = tuple(f.name for f in fields(SpindleBatchOutput) if f.name != "time_s")
+_new_object = object.__new__
+_set_attr = object.__setattr__
+
+
+class _Rows(NamedTuple):
+    """The fields of a fiber step result that SpindleBatch._outputs reads."""
+
+    time_s: float
+    force: np.ndarray
+    hs_length: np.ndarray
+    slack: np.ndarray
 
 
 class SpindleBatch:
@@ -347,18 +395,7 @@ class SpindleBatch:
         self._Lref = arr("length_reference_nm")
         self._gain = arr("length_gain")
         self._tau = arr("yank_filter_time_constant_s")
-        self._y_thr = arr("yank_threshold_N_per_m2_per_s")
-        self._k_dyn = arr("k_dynamic_bag_spikes_per_s_per_N_per_m2")
-        self._thr_bag = arr("dynamic_threshold_bag_N_per_m2")
-        self._k_y = arr("k_yank_bag_spikes_per_s_per_N_per_m2_per_s")
-        self._k_stat = arr("k_static_chain_spikes_per_s_per_N_per_m2")
-        self._thr_chain = arr("static_threshold_chain_N_per_m2")
-        self._occ = arr("ia_occlusion_factor")
-        self._ia_thr = arr("ia_threshold_spikes_per_s")
-        self._ii_k_chain = arr("ii_k_chain_spikes_per_s_per_N_per_m2")
-        self._ii_k_bag = arr("ii_k_bag_spikes_per_s_per_N_per_m2")
-        self._ii_thr = arr("ii_threshold_spikes_per_s")
-        self._rmax = arr("max_rate_spikes_per_s")
+        self._afferent_k = np.array([arr(f) for f in AFFERENT_FIELDS])
         fiber_params = [p.bag_params for p in plist] + [p.chain_params for p in plist]
         L_muscle = self._muscle_lengths(
             self._Lref if initial_length_nm is None else initial_length_nm,
@@ -366,6 +403,11 @@ class SpindleBatch:
         self._initial_muscle_length = L_muscle
         self._fibers = HalfSarcomereBatch(fiber_params, 2 * n,
                                           np.tile(self._intrafusal(L_muscle), 2))
+        self._fa_cache: tuple[tuple[Any, Any], np.ndarray] | None = None
+        self._gain_cache: tuple[float, np.ndarray] | None = None
+        # afferent_rates, compiled where the fibers are (the same floats, a third of the cost)
+        self._rates = self._fibers._impl._kern.afferent_rates \
+            if self._fibers.backend == "numba" else afferent_rates
         self.reset()
 
     # ---------------------------------------------------------------- set-up
@@ -400,12 +442,13 @@ class SpindleBatch:
         return v
 
     def _intrafusal(self, L_muscle: np.ndarray) -> np.ndarray:
-        L = self._Lref + self._gain * (L_muscle - self._Lref)
+        L = self._Lref + self._gain * (L_muscle - self._Lref)  # (N,) or (T, N)
         bad = ~(L > 0)
         if np.any(bad):
             i = int(np.argmax(bad))
-            raise ModelInputError(f"muscle length {L_muscle[i]!r} nm maps to intrafusal "
-                                  f"length {L[i]!r} nm (spindle {i}): must be > 0")
+            raise ModelInputError(f"muscle length {L_muscle.flat[i]!r} nm maps to intrafusal "
+                                  f"length {L.flat[i]!r} nm (spindle {i % self.n_spindles}): "
+                                  f"must be > 0")
         return L
 
     def reset(self, length_nm: float | Sequence[float] | None = None) -> None:
@@ -435,41 +478,127 @@ class SpindleBatch:
         Scalars apply to every spindle; arrays have shape (N,). Invalid input
         raises :class:`ModelInputError` and leaves the state untouched.
         """
-        gd = self._gamma(gamma_dynamic, "gamma_dynamic")
-        gs = self._gamma(gamma_static, "gamma_static")
+        f_act = self._fusimotor_activation(gamma_dynamic, gamma_static)
         L = np.tile(self._intrafusal(self._muscle_lengths(length_nm, "length_nm")), 2)
-        g = np.concatenate([gd, gs])
-        f_act = np.clip(self._a0 + (1.0 - self._a0) * g, 0.0, 1.0)
         res = self._fibers.step(dt_s, f_act, L)   # validates dt_s before changing state
         dt = float(dt_s)
         n = self.n_spindles
         F_bag = res.force[:n]
         y_raw = (F_bag - self._F_prev) / dt
-        a = dt / (self._tau + dt)
+        a = self._yank_gain(dt)
         self._yank_f = self._yank_f + a * (y_raw - self._yank_f)
         self._F_prev = F_bag.copy()
         self._last = self._outputs(res, self._yank_f)
         return self._last
 
-    def _outputs(self, res, yank_f: np.ndarray) -> SpindleBatchOutput:
+    def run_held(self, dt_s: float, length_nm: Any,
+                 gamma_dynamic: float | Sequence[float] = 0.0,
+                 gamma_static: float | Sequence[float] = 0.0) -> SpindleBatchOutput:
+        """T steps of dt_s (s) with the muscle lengths of each step and the fusimotor
+        drives held; returns the last step's outputs.
+
+        The same as T calls of :meth:`step` (``length_nm[k]`` in call k, the same
+        drives in every call): outputs and final state are bit-identical. With numba,
+        one kernel call (:func:`kernels.run_spindle_cells`); with numpy, the fibers run
+        as one :meth:`HalfSarcomereBatch.run`; the yank filter goes step by step with
+        the float operations of :meth:`step` in both. ``length_nm`` has shape (T,) (the same
+        for every spindle) or (T, N), T >= 1. Every input is checked before the first
+        step: invalid input raises :class:`ModelInputError` and leaves the state
+        untouched.
+        """
+        f_act = self._fusimotor_activation(gamma_dynamic, gamma_static)
+        n = self.n_spindles
+        if n == 1 and type(length_nm) is np.ndarray and length_nm.ndim == 1 \
+                and length_nm.dtype == np.float64:
+            Lm = length_nm.reshape(-1, 1)  # a view: read only (its values are checked below)
+        else:
+            Lm = check.series(length_nm, "length_nm", n)
+        T = Lm.shape[0]
+        if T == 0:
+            raise ModelInputError("length_nm: run_held needs at least one step")
+        dt = check.time_step_s(dt_s)
+        fibers = self._fibers
+        if fibers.backend == "numba":  # one kernel call; it checks the lengths
+            impl = fibers._impl
+            out = np.empty((T, 2 * n, impl._kern.N_OUT))
+            aff = np.empty((5, n))
+            st = impl._kern.run_spindle_cells(
+                impl.S, impl.constants(dt), f_act, Lm, self._Lref, self._gain,
+                self._yank_gain(dt), dt, self._F_prev, self._yank_f, self._afferent_k, out,
+                aff)
+            if st == -1:
+                rows = out[T - 1]
+                fibers._book_held(dt, T, rows)
+                # views of this call's own arrays: no copies needed
+                self._last = self._outputs(_Rows(fibers.time_s, rows[:, 0], rows[:, 5],
+                                                 rows[:, 6] != 0), self._yank_f, aff, False)
+                return self._last
+            if st >= 0:
+                raise ModelInputError(no_root_message(st))
+            # -2: a length the validating path below refuses, saying which
+        if not np.all(np.isfinite(Lm)):
+            raise ModelInputError(f"length_nm={length_nm!r} must be finite")
+        L = self._intrafusal(Lm)
+        res = fibers.run(dt, np.broadcast_to(f_act, (T, 2 * n)),
+                         np.concatenate([L, L], axis=1))  # validates first
+        F_bag = res["force"][:, :n]
+        a = self._yank_gain(dt).tolist()
+        yank, F_prev = self._yank_f.tolist(), self._F_prev.tolist()
+        # the filter of step() one step at a time, with Python floats (the same IEEE
+        # double operations as numpy's on (N,) arrays, without their per-call cost)
+        for i, forces in enumerate(F_bag.T.tolist()):
+            y, Fp, ai = yank[i], F_prev[i], a[i]
+            for F in forces:
+                y = y + ai * ((F - Fp) / dt - y)
+                Fp = F
+            yank[i] = y
+        self._yank_f = np.array(yank)
+        self._F_prev = F_bag[-1].copy()
+        self._last = self._outputs(fibers.last, self._yank_f)
+        return self._last
+
+    def _yank_gain(self, dt: float) -> np.ndarray:
+        """dt / (tau + dt), the yank filter's gain per spindle (of the last dt, kept)."""
+        cached = self._gain_cache
+        if cached is None or cached[0] != dt:
+            cached = self._gain_cache = (dt, dt / (self._tau + dt))
+        return cached[1]
+
+    def _fusimotor_activation(self, gamma_dynamic: Any, gamma_static: Any) -> np.ndarray:
+        """The fibers' activations (2N,) of validated fusimotor drives (the last pair of
+        scalars is remembered: a new array only when they change)."""
+        key = (gamma_dynamic, gamma_static)
+        cached = self._fa_cache
+        if cached is not None and type(gamma_dynamic) is float \
+                and type(gamma_static) is float and cached[0] == key:
+            return cached[1]
+        gd = self._gamma(gamma_dynamic, "gamma_dynamic")
+        gs = self._gamma(gamma_static, "gamma_static")
+        f_act = np.clip(self._a0 + (1.0 - self._a0) * np.concatenate([gd, gs]), 0.0, 1.0)
+        if type(gamma_dynamic) is float and type(gamma_static) is float:
+            self._fa_cache = (key, f_act)
+        return f_act
+
+    def _outputs(self, res: Any, yank_f: np.ndarray, aff: Any = None, copy: bool = True
+                 ) -> SpindleBatchOutput:
+        """The outputs of the fibers' step result res (time_s, force, hs_length, slack of
+        the 2N fibers) and the filtered yank; aff: their :func:`afferent_rates` if known;
+        copy=False: res's arrays are the caller's own, used as they are."""
         n = self.n_spindles
         F_bag, F_chain = res.force[:n], res.force[n:]
-        yank = np.maximum(0.0, yank_f)
-        bag_above = np.maximum(0.0, F_bag - self._thr_bag)
-        chain_above = np.maximum(0.0, F_chain - self._thr_chain)
-        D = self._k_dyn * bag_above + self._k_y * np.maximum(0.0, yank - self._y_thr)
-        S = self._k_stat * chain_above
-        ia = np.maximum(D, S) + self._occ * np.minimum(D, S) - self._ia_thr
-        ii = self._ii_k_chain * chain_above + self._ii_k_bag * bag_above - self._ii_thr
-        # rectify (a NaN, impossible with valid fiber forces, would also map to 0) and saturate
-        ia = np.minimum(np.where(ia > 0.0, ia, 0.0), self._rmax)
-        ii = np.minimum(np.where(ii > 0.0, ii, 0.0), self._rmax)
-        return SpindleBatchOutput(
+        if aff is None:
+            aff = self._rates(F_bag, F_chain, yank_f, self._afferent_k)
+        yank, D, S, ia, ii = aff
+        L, slack = res.hs_length, res.slack
+        if copy:
+            F_bag, F_chain, L, slack = F_bag.copy(), F_chain.copy(), L.copy(), slack.copy()
+        out = _new_object(SpindleBatchOutput)  # the frozen dataclass without its __init__
+        _set_attr(out, "__dict__", dict(
             time_s=res.time_s, ia_rate_spikes_per_s=ia, ii_rate_spikes_per_s=ii,
-            bag_force=F_bag.copy(), chain_force=F_chain.copy(), bag_yank=yank,
-            dynamic_drive=D, static_drive=S, bag_length=res.hs_length[:n].copy(),
-            chain_length=res.hs_length[n:].copy(), bag_slack=res.slack[:n].copy(),
-            chain_slack=res.slack[n:].copy())
+            bag_force=F_bag, chain_force=F_chain, bag_yank=yank, dynamic_drive=D,
+            static_drive=S, bag_length=L[:n], chain_length=L[n:], bag_slack=slack[:n],
+            chain_slack=slack[n:]))
+        return out
 
     def settle(self, duration_s: float = 3.0, dt_s: float = 1e-3,
                length_nm: float | Sequence[float] | None = None,
@@ -492,10 +621,10 @@ class SpindleBatch:
         """
         L = self._initial_muscle_length if length_nm is None else length_nm
         steps = int(round(float(duration_s) / float(dt_s)))
-        out = self._last
-        for _ in range(steps):
-            out = self.step(dt_s, L, gamma_dynamic, gamma_static)
-        return out
+        if steps <= 0:
+            return self._last
+        L = np.broadcast_to(self._muscle_lengths(L, "length_nm"), (steps, self.n_spindles))
+        return self.run_held(dt_s, L, gamma_dynamic, gamma_static)
 
     # ----------------------------------------------------------------- state
     def get_state(self) -> dict[str, Any]:
@@ -560,8 +689,21 @@ class Spindle:
         """Advance by dt_s (s): muscle half-sarcomere length (nm), fusimotor drives (0..1)."""
         for name, value in (("length_nm", length_nm), ("gamma_dynamic", gamma_dynamic),
                             ("gamma_static", gamma_static)):
-            check.scalar(value, name)
+            if type(value) is not float:  # a float is a scalar
+                check.scalar(value, name)
         return self._batch.step(dt_s, length_nm, gamma_dynamic, gamma_static).spindle(0)
+
+    def run_held(self, dt_s: float, length_nm: Any, gamma_dynamic: float = 0.0,
+                 gamma_static: float = 0.0) -> SpindleOutput:
+        """T steps with the muscle lengths (nm, shape (T,)) and drives held; the last
+        output (bit-identical to T calls of :meth:`step`; :meth:`SpindleBatch.run_held`)."""
+        for name, value in (("gamma_dynamic", gamma_dynamic), ("gamma_static", gamma_static)):
+            if type(value) is not float:  # a float is a scalar
+                check.scalar(value, name)
+        if np.ndim(length_nm) != 1:
+            raise ModelInputError(f"length_nm must be a series of shape (T,), not "
+                                  f"{np.shape(length_nm)}")
+        return self._batch.run_held(dt_s, length_nm, gamma_dynamic, gamma_static).spindle(0)
 
     def settle(self, duration_s: float = 3.0, dt_s: float = 1e-3,
                length_nm: float | None = None, gamma_dynamic: float = 0.0,
