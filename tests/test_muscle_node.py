@@ -441,8 +441,22 @@ def test_in_process_recorded_commands_precede_the_ticks_that_use_them(ros_contex
     """While recording, every tick's activation is the last accepted command logged at
     or before the tick's clock time (or the initial one): the command log stays in
     cause-and-effect order with the tick records, also under a command stream racing
-    the tick thread."""
-    node = _make_node(ros_context, tick_source="thread")
+    the tick thread (the ticks take the waiting commands: a history deep enough for the
+    stream between two ticks keeps every message). The switch interval is muscle_node's
+    (its main sets it): with Python's 5 ms the threads of this test process (publisher,
+    executor, tick) take turns at 200 Hz."""
+    _ros()
+    from xbridge_ros.ros.muscle_node import SWITCH_INTERVAL_S
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    try:
+        _commands_precede_ticks(ros_context, spinner)
+    finally:
+        sys.setswitchinterval(switch)
+
+
+def _commands_precede_ticks(ros_context, spinner) -> None:
+    node = _make_node(ros_context, tick_source="thread", qos_depth=1000)
     rec = ListRecorder()
     node.add_recorder(rec)
     probe = Probe(ros_context, depth=100)

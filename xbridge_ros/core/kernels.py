@@ -86,8 +86,14 @@ from .spindle import afferent_rates as _afferent_rates_py  # noqa: E402
 
 
 def _jit(fn, inline="never"):
-    """njit with an on-disk cache, or without one where numba finds no cache directory."""
-    opts = dict(fastmath=False, error_model="numpy", nogil=True, inline=inline)
+    """njit with an on-disk cache, or without one where numba finds no cache directory.
+
+    The kernels keep the interpreter lock (nogil off): nothing here runs them in parallel
+    threads (fits use processes), and a kernel that releases it must win it back after
+    every call, which under contention (muscle_node's tick thread against a command
+    flood, or a test process's publishing thread) waits up to a switch interval per
+    step: seen as ticks of 100-500 ms with 5 ms switching."""
+    opts = dict(fastmath=False, error_model="numpy", nogil=False, inline=inline)
     try:
         return njit(cache=True, **opts)(fn)
     except RuntimeError:  # pragma: no cover - "no locator available": nowhere writable

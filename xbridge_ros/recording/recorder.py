@@ -43,7 +43,9 @@ import dataclasses
 import json
 import math
 import sys
-from collections.abc import Callable, Mapping, Sequence
+import threading
+from collections import deque
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -254,6 +256,10 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
     } | ({"muscles_json": json.dumps([dict(m) for m in muscles])} if muscles else {})
 
 
+#: How often the background thread of a :class:`McapRecorder` writes what is queued, s.
+BACKGROUND_PERIOD_S = 0.005
+
+
 class McapRecorder:
     """Records a muscle_node run to MCAP (see the module docstring for the channels).
 
@@ -274,6 +280,12 @@ class McapRecorder:
         on_error: called once with a one-line message if writing fails; the recorder then
             closes its file and ignores further calls.
         flush_interval_s: most wall time between chunk flushes, s.
+        background: write in a thread of the recorder's own (muscle_node): the calls only
+            compute the rows and queue them; the thread writes them in the order of the
+            calls every :data:`BACKGROUND_PERIOD_S` and flushes. The tick thread then no
+            longer waits for encoding, chunk building and compression (under a command
+            flood most of a tick); a SIGKILL loses at most that period more, and
+            :meth:`close` writes everything queued.
 
     Raises:
         RecordingError: the file cannot be created.
@@ -285,9 +297,9 @@ class McapRecorder:
                  command_qos: Mapping[str, Any] | None = None,
                  resolve: Callable[[str], str] | None = None,
                  on_error: Callable[[str], None] | None = None,
-                 flush_interval_s: float = 0.5,
-                 muscles: Sequence[tuple[str, Sequence[str], Callable[[], float]]] = ()
-                 ) -> None:
+                 flush_interval_s: float = 0.1,
+                 muscles: Sequence[tuple[str, Sequence[str], Callable[[], float]]] = (),
+                 background: bool = False) -> None:
         self._commands = dict(command_topics)
         self._out = dict(output_topics)
         self._applied = applied_topic
@@ -306,6 +318,13 @@ class McapRecorder:
         self.failed: str | None = None
         self._outputs = tuple((k, name, OUTPUT_TYPES[_base_key(k)] == BOOL)
                               for k, name in self._out.items())
+        self._queue: deque[tuple[Callable[..., Any], tuple]] = deque()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        if background:
+            self._thread = threading.Thread(target=self._run, daemon=True,
+                                            name="mcap_recorder")
+            self._thread.start()
 
     @property
     def closed(self) -> bool:
@@ -319,6 +338,7 @@ class McapRecorder:
 
     def _fail(self, exc: Exception) -> None:
         self.failed = f"recording to {self.path} stopped: {exc}"
+        self._queue.clear()
         try:
             self.writer.close()
         except RecordingError:
@@ -326,32 +346,62 @@ class McapRecorder:
         if self._on_error is not None:
             self._on_error(self.failed)
 
+    def _submit(self, write: Callable[..., Any], *args: Any) -> None:
+        """Run a write now, or queue it for the background thread."""
+        if self._thread is not None:
+            self._queue.append((write, args))
+            return
+        self._call(write, args)
+
+    def _call(self, write: Callable[..., Any], args: tuple) -> None:
+        if self.failed:
+            return
+        try:
+            write(*args)
+        except RecordingError as exc:  # e.g. a full disk: stop recording, keep running
+            self._fail(exc)
+
+    def _run(self) -> None:
+        """The background thread: write what is queued, in order, then flush if due."""
+        q, stop = self._queue, self._stop
+        while True:
+            stopping = stop.wait(BACKGROUND_PERIOD_S)
+            while q:
+                write, args = q.popleft()
+                self._call(write, args)
+            if stopping:
+                return
+            self._call(self.writer.maybe_flush, ())
+
     def on_command(self, t_ns: int, topic: str, value: float, accepted: bool,
                    reason: str) -> None:
         """Record a received command (node clock ``t_ns``, ns) on its resolved topic."""
+        self.on_commands(((t_ns, topic, value, accepted, reason),))
+
+    def on_commands(self, rows: Iterable[tuple[int, str, float, bool, str]]) -> None:
+        """Record received commands, in order: rows of :meth:`on_command`'s arguments
+        (one write for all of them)."""
         if self.failed:
             return
-        name = self._commands.get(topic)
-        try:
+        names = self._commands
+        items = []
+        for t_ns, topic, value, _, _ in rows:
+            name = names.get(topic)
             if name is None:  # a command topic added later (another mode)
                 name = self._resolve(topic) if self._resolve else topic
-                self.writer.add_topic(name, FLOAT64)
-                self._commands[topic] = name
-            self.writer.write(name, t_ns, float(value))
-        except RecordingError as exc:
-            self._fail(exc)
+                self._submit(self.writer.add_topic, name, FLOAT64)
+                names[topic] = name
+            items.append((name, t_ns, float(value)))
+        self._submit(self.writer.write_each, items)
 
     def on_tick_applied(self, record: Any) -> None:
         """Record which commands the tick's steps used (a :class:`TickRecord`)."""
         if self.failed:
             return
-        try:
-            row = applied_row(record, self._area())
-            if self._muscles:
-                row += muscle_blocks(record, self._muscles)
-            self.writer.write(self._applied, record.clock_ns, row)
-        except RecordingError as exc:
-            self._fail(exc)
+        row = applied_row(record, self._area())  # the area now, not when written
+        if self._muscles:
+            row += muscle_blocks(record, self._muscles)
+        self._submit(self.writer.write, self._applied, record.clock_ns, row)
 
     def on_outputs(self, t_ns: int, outputs: Mapping[str, Any]) -> None:
         """Record the published outputs of a tick (node clock ``t_ns``, ns).
@@ -362,23 +412,21 @@ class McapRecorder:
         """
         if self.failed:
             return
-        try:
-            self.writer.write_many(t_ns, tuple(
-                (name, bool(outputs[k]) if is_bool else float(outputs[k]))
-                for k, name, is_bool in self._outputs))
-        except RecordingError as exc:
-            self._fail(exc)
+        self._submit(self.writer.write_many, t_ns, tuple(
+            (name, bool(outputs[k]) if is_bool else float(outputs[k]))
+            for k, name, is_bool in self._outputs))
 
     def maybe_flush(self) -> None:
-        """Flush the current chunk if the flush interval has passed (call from a timer)."""
-        if not self.failed:
-            try:
-                self.writer.maybe_flush()
-            except RecordingError as exc:  # e.g. a full disk: stop recording, keep running
-                self._fail(exc)
+        """Flush the current chunk if the flush interval has passed (call from a timer;
+        the background thread does it itself)."""
+        if self._thread is None:
+            self._call(self.writer.maybe_flush, ())
 
     def close(self) -> None:
-        """Finish the file (idempotent)."""
+        """Write what is queued and finish the file (idempotent)."""
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
         try:
             self.writer.close()
         except RecordingError as exc:  # pragma: no cover - disk full at close

@@ -264,21 +264,32 @@ class RecordingWriter:
         self._write_pairs(log_time_ns, items.items() if isinstance(items, Mapping) else items,
                           None)
 
+    def write_each(self, items: Iterable[tuple[str, int, Any]]) -> None:
+        """Write several messages, each with its own log time: ``(topic, log_time_ns,
+        value)`` items, in order (e.g. the commands received between two ticks)."""
+        self._write_items(items, None)
+
     def _write_pairs(self, log_time_ns: int, pairs: Iterable[tuple[str, Any]],
                      publish_time_ns: int | None) -> None:
-        """:meth:`write` and :meth:`write_many`: the messages of one log time, under the
-        lock; dropped (counted) when re-entered or closed; an OSError stops the file."""
+        """:meth:`write` and :meth:`write_many`: the messages of one log time."""
+        self._write_items(((topic, log_time_ns, value) for topic, value in pairs),
+                          publish_time_ns)
+
+    def _write_items(self, items: Iterable[tuple[str, int, Any]],
+                     publish_time_ns: int | None) -> None:
+        """Every write: ``(topic, log time, value)`` items under the lock; dropped (counted)
+        when re-entered or closed; an OSError stops the file."""
         with self._lock:
             if self._busy:  # re-entered, e.g. from a signal handler interrupting a call
-                self.messages_dropped += sum(1 for _ in pairs)
+                self.messages_dropped += sum(1 for _ in items)
                 return
             self._busy = True
             try:
                 if self._state is not _OPEN:
-                    self.messages_dropped += sum(1 for _ in pairs)
+                    self.messages_dropped += sum(1 for _ in items)
                     return
                 try:
-                    for topic, value in pairs:
+                    for topic, log_time_ns, value in items:
                         self._write_locked(topic, log_time_ns, value, publish_time_ns)
                     if self._clock() >= self._next_flush:
                         self._flush_locked()

@@ -109,7 +109,10 @@ class MuscleRecorder(Protocol):
 
     def on_command(self, t_ns: int, topic: str, value: float, accepted: bool,
                    reason: str) -> None:
-        """A command message arrived on a command topic (``activation``, ``length_cmd``...)."""
+        """A command message arrived on a command topic (``activation``, ``length_cmd``...).
+
+        A recorder may also have ``on_commands(rows)``, which the node then calls instead
+        with the list of these calls' arguments (one write for many messages)."""
 
     def on_tick_applied(self, record: TickRecord) -> None:
         """A tick ran ``record.n_steps`` steps (called before its outputs are published)."""
@@ -382,10 +385,15 @@ class MuscleNode(Node):
         with self._lock:
             entries, self._command_log = log, []
             names = self._command_keys
-            for t_ns, i, topic, value, ok, reason in entries:
-                key = names[i][topic]
-                for r in self._recorders:
-                    r.on_command(t_ns, key, value, ok, reason)
+            rows = [(t_ns, names[i][topic], value, ok, reason)
+                    for t_ns, i, topic, value, ok, reason in entries]
+            for r in self._recorders:
+                batch = getattr(r, "on_commands", None)
+                if batch is not None:  # one write for all (MuscleRecorder)
+                    batch(rows)
+                    continue
+                for row in rows:
+                    r.on_command(*row)
 
     def _hold(self, i: int, topic: str, value: float) -> tuple[bool, str]:
         """Validate and hold one command of muscle ``i``; (accepted, reason if rejected)."""
@@ -453,35 +461,48 @@ class MuscleNode(Node):
         return tuple(self._polled)
 
     def take_commands(self) -> int:
-        """Take every message waiting on the polled command subscriptions and hand each to
-        its callback (per topic in arrival order); the ticks call it before the model
-        steps, so that a tick uses every command that arrived before it. In a command
-        flood this costs about a third of an executor's dispatch per message (20 000
-        messages/s: 15 against 42 us each, measured here). Returns the messages taken."""
+        """Take every message waiting on the polled command subscriptions and hand them,
+        per topic in arrival order, to its callback (one call with the list of messages);
+        the ticks call it before the model steps, so that a tick uses every command that
+        arrived before it. In a command flood this costs about a third of an executor's
+        dispatch per message (20 000 messages/s: 15 against 42 us each, measured here).
+        Returns the messages taken."""
         n = 0
         with self._lock:  # the ticks hold it already (re-entrant)
             for sub in self._polled:
-                take, cb, typ = sub.handle.take_message, sub.callback, sub.msg_type
+                take, typ, got = sub.handle.take_message, sub.msg_type, []
                 with sub.handle:
-                    while (got := take(typ, True)) is not None:
-                        cb(got[0])
-                        n += 1
+                    while (m := take(typ, True)) is not None:
+                        got.append(m[0])
+                if got:
+                    sub.callback(got)
+                    n += len(got)
         return n
 
     def _command_callback(self, i: int, topic: str):
-        # Without the lock unless recording: holding a value is one dict store (the tick
-        # copies the dict, both atomic under the GIL), and a command flood must not take
-        # the lock from the tick thread message by message. The subscription is raw: a
-        # Float64 is read from its CDR bytes, without building a message object (in a
-        # flood of 20 000 messages/s that object cost about 10 % of a core).
-        def cb(data: bytes) -> None:
-            try:
-                value = decode_float64(data)
-            except RecordingError as exc:  # not a CDR Float64 (no rclpy publisher sends it)
-                self._loop.muscles[i].commands.rejected_total += 1
-                self._warn_cmd[(i, topic)].report(f"rejected {topic} command: {exc}")
+        # The subscription is polled and raw: each tick hands over the CDR bytes of the
+        # messages that arrived since the last one; a Float64 is read from its bytes,
+        # without a message object (in a flood of 20 000 messages/s that object cost about
+        # 10 % of a core, the executor's dispatch of each message about 40 %).
+        cmd = self._loop.muscles[i].commands
+        warn = self._warn_cmd[(i, topic)]
+
+        def cb(messages: list[bytes]) -> None:
+            values = []
+            for data in messages:
+                try:
+                    values.append(decode_float64(data))
+                except RecordingError as exc:  # not a CDR Float64 (no rclpy publisher's)
+                    cmd.rejected_total += 1
+                    warn.report(f"rejected {topic} command: {exc}")
+            if not self._recorders:
+                for v in values:
+                    self._hold(i, topic, v)
                 return
-            self.hold_command(i, topic, value)
+            t_ns, log = self._now_ns(), self._command_log  # taken together: one time
+            for v in values:
+                ok, reason = self._hold(i, topic, v)
+                log.append((t_ns, i, topic, v, ok, reason))
         return cb
 
     # ------------------------------------------------------------------- tick

@@ -25,6 +25,7 @@ exit 2 like the nodes' own start-up errors.
 from __future__ import annotations
 
 import faulthandler
+import gc
 import importlib
 import os
 import signal
@@ -162,6 +163,11 @@ def run_node(label: str, factory: Callable[[], T],
     executor = make_executor(obj)
     node = ros_node(obj)
     executor.add_node(node)
+    # Start-up's objects (modules, node, model) go to the collector's permanent generation:
+    # its full collections stop traversing them, which under a command flood paused the
+    # tick thread for 50-114 ms a few times a minute (and then skipped ticks).
+    gc.collect()
+    gc.freeze()
     waker = _SignalWaker.start(executor)
     try:
         while (not stop.is_set() and (keep_spinning is None or keep_spinning(obj))

@@ -93,7 +93,7 @@ class RecordingControl:
         rec = McapRecorder(target, meta, command_topics=commands, output_topics=self._outputs,
                            applied_topic=applied, area_m2=lambda: loop.area_m2,
                            qos=self._qos, resolve=node.resolve_topic_name,
-                           on_error=log.error, muscles=channels,
+                           on_error=log.error, muscles=channels, background=True,
                            command_qos={name: qos_from_endpoints(
                                node.get_publishers_info_by_topic(name))
                                for name in commands.values()})
