@@ -137,3 +137,59 @@ def test_per_topic_offered_qos_as_rosbag2_records_it(tmp_path) -> None:
     with pytest.raises(ValueError, match="not in topics"):
         RecordingWriter(tmp_path / "x.mcap", {"/a": "std_msgs/msg/Float64"},
                         topic_qos={"/b": None})
+
+
+def _recorder(path, background, on_error=None):
+    from xbridge_ros.recording.recorder import McapRecorder
+    return McapRecorder(path, {"k": "v"}, command_topics={"activation": "/m/activation"},
+                        output_topics={"force": "/m/force", "slack": "/m/slack"},
+                        applied_topic="/m/applied", area_m2=lambda: 0.0,
+                        background=background, on_error=on_error)
+
+
+def test_background_recorder_writes_what_the_synchronous_one_does(tmp_path):
+    """muscle_node's recorder writes in its own thread: the calls only queue rows, the
+    file gets the same messages in the same order, and close writes what is queued."""
+    import time
+
+    import numpy as np
+
+    from xbridge_ros.runtime.scheduler import TickRecord
+    files = {}
+    for background in (False, True):
+        rec = _recorder(tmp_path / f"run_{background}.mcap", background)
+        assert (rec._thread is not None) == background
+        t = 10**9
+        for k in range(3000):
+            t += 10**6
+            rec.on_commands([(t - 500 + j, "activation", (k + j) % 7 / 7, True, "")
+                             for j in range(3)])
+            rec.on_tick_applied(TickRecord(k, 1, 0.5, 1160.0, 0, t, {}))
+            rec.on_outputs(t, {"force": k * 0.5, "slack": k % 2 == 0})
+            if k == 1500:
+                time.sleep(0.02)  # the thread writes meanwhile
+        rec.close()
+        files[background] = read_recording(rec.path)
+    a, b = files[False], files[True]
+    assert a.message_count == b.message_count == 3000 * 6
+    for topic in ("/m/activation", "/m/force", "/m/slack", "/m/applied"):
+        assert (a.times_ns(topic) == b.times_ns(topic)).all()
+        assert np.array_equal(a.values(topic), b.values(topic), equal_nan=True)
+
+
+def test_background_recorder_stops_on_a_write_error_and_reports_it_once(tmp_path):
+    """A write that fails in the thread (here: a log time going backwards) stops the
+    recording with one error; later calls are ignored, close still finishes."""
+    import time
+
+    errors = []
+    rec = _recorder(tmp_path / "run.mcap", True, errors.append)
+    rec.on_outputs(2 * 10**9, {"force": 1.0, "slack": False})
+    rec.on_outputs(10**9, {"force": 2.0, "slack": False})  # backwards: RecordingError
+    end = time.monotonic() + 5
+    while not errors and time.monotonic() < end:
+        time.sleep(0.01)
+    rec.on_outputs(3 * 10**9, {"force": 3.0, "slack": False})
+    rec.close()
+    assert len(errors) == 1 and "log time goes backwards" in errors[0]
+    assert rec.failed == errors[0] and rec.closed
