@@ -555,7 +555,8 @@ def test_executable_with_the_events_executor_steps_commands_and_stops(ros_contex
                                                                        spinner) -> None:
     """executor:=events (rclpy's EventsExecutor) with tick_source:=timer (an rclpy timer
     instead of the tick thread): the node ticks on the wall clock, follows commands and
-    stops cleanly on SIGINT; events, and the tick thread, are refused with sim time."""
+    stops cleanly on SIGINT; the tick thread is refused with sim time (events works there:
+    the hopper's lockstep runs on it, tests/test_hopping_live.py)."""
     proc = start_node("-p", "executor:=events", "-p", "tick_source:=timer",
                       "-p", "initial_activation:=1.0")
     try:
@@ -572,9 +573,6 @@ def test_executable_with_the_events_executor_steps_commands_and_stops(ros_contex
         rc, log = stop_node(proc, signal.SIGINT)
     assert rc == 0 and "summary" in log
     exe = installed_executable("muscle_node")
-    r = subprocess.run([exe, "--ros-args", "-p", "executor:=events", "-p", "use_sim_time:=true"],
-                       capture_output=True, text=True, timeout=20)
-    assert r.returncode == 2 and "wall clock only" in r.stderr
     r = subprocess.run([exe, "--ros-args", "-p", "tick_source:=thread", "-p",
                         "use_sim_time:=true"], capture_output=True, text=True, timeout=20)
     assert r.returncode == 2 and "wall clock only" in r.stderr and "tick_source" in r.stderr

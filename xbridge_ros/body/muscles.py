@@ -159,7 +159,7 @@ def muscle_node_parameters(muscle: HopperMuscle, loop_dt_s: float,
             "cross_section_area_m2": float(muscle.cross_section_area_m2),
             "mtu_length_cmd_max_m": 10.0 * muscle.rest_mtu_length_m,
             "spindle_enabled": True, "spindle_settle_s": float(muscle.spindle_settle_s),
-            "length_cmd_max_nm": 10000.0}
+            "length_cmd_max_nm": 10000.0, "executor": "events"}
 
 
 def write_params_file(muscle: HopperMuscle, path: str | Path) -> Path:

@@ -51,7 +51,7 @@ from typing import Any, Protocol
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -178,9 +178,6 @@ class MuscleNode(Node):
         if v["executor"] not in EXECUTORS:
             raise NodeStartupError(f"parameter executor={v['executor']!r} must be one of "
                                    f"{', '.join(EXECUTORS)}")
-        if v["executor"] == "events" and sim:
-            raise NodeStartupError("parameter executor='events' works on the wall clock "
-                                   "only; use single_threaded with use_sim_time")
         #: The executor :func:`main` spins the node with: ``single_threaded`` or
         #: ``events`` (``auto`` resolved: events on the wall clock, where the tick thread
         #: then shares the interpreter with an executor that takes each command in C++;
@@ -259,10 +256,14 @@ class MuscleNode(Node):
             if not per_muscle:
                 self._muscle_pubs.append(pubs)
                 continue
-            for key in m.output_keys:
+            for j, key in enumerate(m.output_keys):
                 typ = Bool if key == "slack" else Float64
+                # one muscle: subscriber counts from matched events, no count per tick
+                events = PublisherEventCallbacks(matched=self._output_matched(j)) \
+                    if single else None
                 pubs[key] = (self.create_publisher(typ, prefix + key, qos,
-                                                   qos_overriding_options=overrides), typ())
+                                                   qos_overriding_options=overrides,
+                                                   event_callbacks=events), typ())
             self._muscle_pubs.append(pubs)
             for topic in m.command_keys:
                 self._warn_cmd[(i, topic)] = ThrottledReporter(WARN_INTERVAL_S, log.warning)
@@ -281,7 +282,9 @@ class MuscleNode(Node):
         #: per muscle: command topic -> the recorders' key (``<muscle>/<topic>``)
         self._command_keys = tuple({c: f"{m.name}/{c}" if m.name else c
                                     for c in m.commands.topics} for m in loop.muscles)
+        #: per-muscle topics with subscribers: (muscle, output index, publisher, message)
         self._recount, self._subscribed = 0, []
+        self._output_subs: dict[int, int] = {}  # one muscle: output index -> subscribers
         self._state_out = MuscleStateOutputs(
             self, loop, [m.name or self.get_name() for m in loop.muscles], qos,
             QoSOverridingOptions.with_default_policies(), lock=self._lock)
@@ -311,7 +314,7 @@ class MuscleNode(Node):
             # the thread starts when an executor first spins the node (like a timer)
             self._start_timer = self.create_timer(0.001, self._start_ticking)
         else:
-            self._timer = self.create_timer(period_ns * 1e-9, self._locked(self._on_timer))
+            self._timer = self.create_timer(period_ns * 1e-9, self._on_timer_locked)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._locked(self._apply_parameters))
 
@@ -530,6 +533,12 @@ class MuscleNode(Node):
         self.get_logger().error("tick failed, ticking stopped: " + "".join(
             traceback.format_exception(exc)).rstrip())
 
+    def _on_timer_locked(self) -> None:
+        """The timer's callback (tick_source timer): a plain method, which rclpy inspects
+        faster at every call than a wrapped function (about 5 % of a tick)."""
+        with self._lock:
+            self._on_timer()
+
     def _on_timer(self) -> None:
         t_mono = time.perf_counter_ns()
         if self._last_tick_mono is not None:
@@ -573,15 +582,25 @@ class MuscleNode(Node):
         if res.error:
             self._warn_model.report(res.error)
 
+    def _output_matched(self, j: int):
+        """The matched-event callback of the one muscle's output topic ``j``: keeps the
+        list of topics with subscribers (only those are published; DDS would deliver the
+        others to no one, and a count per topic per tick cost about 5 % of a tick)."""
+        def cb(info: Any) -> None:
+            with self._lock:  # between ticks
+                self._output_subs[j] = info.current_count
+                self._subscribed = [(0, k, pub, msg)
+                                    for k, (pub, msg) in enumerate(self._pub_lists[0])
+                                    if self._output_subs.get(k)]
+        return cb
+
     def _publish(self, now_ns: int, values: Sequence[Sequence[Any]]) -> None:
         """Publish one tick's outputs: per muscle, values in its output topics' order."""
         if len(values) == 1:
-            for (pub, msg), value in zip(self._pub_lists[0], values[0]):
-                # a topic nobody subscribes to (yet) costs only the count (about a third
-                # of an unmatched publish); DDS would deliver the message to no one anyway
-                if pub.get_subscription_count():
-                    msg.data = value
-                    pub.publish(msg)
+            row = values[0]
+            for _, j, pub, msg in self._subscribed:
+                msg.data = row[j]
+                pub.publish(msg)
         else:
             # several muscles: the per-muscle topics that have subscribers, counted again
             # every SUBSCRIBER_RECOUNT_TICKS ticks (a count per topic per tick would cost

@@ -148,9 +148,9 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
     ParameterSpec(
         'executor', 'auto',
         'rclpy executor of the muscle_node process: single_threaded (SingleThreadedExecutor), '
-        "events (rclpy's experimental EventsExecutor: takes commands in C++ at a fraction of the "
-        'CPU; wall clock only, refused under use_sim_time) or auto (events on the wall clock, '
-        'single_threaded under use_sim_time)',
+        "events (rclpy's experimental EventsExecutor: waits and takes messages in C++ at a "
+        'fraction of the CPU; under use_sim_time its timers follow /clock, tested in the hopper '
+        'lockstep) or auto (events on the wall clock, single_threaded under use_sim_time)',
         constraints=" | ".join(EXECUTORS)),
     ParameterSpec(
         'tick_source', 'auto',
