@@ -41,8 +41,9 @@ class _TickTimes:
 
 
 @pytest.mark.ros
-def test_raising_publish_rate_takes_effect_at_once_without_skipping(ros_context,
-                                                                    spinner) -> None:
+@pytest.mark.parametrize("tick_source", ["thread", "timer"])
+def test_raising_publish_rate_takes_effect_at_once_without_skipping(ros_context, spinner,
+                                                                    tick_source) -> None:
     """publish_rate_hz 0.1 -> 1000 at runtime: the next output comes within a few new
     periods (before the fix: after the rest of the old 10 s period), the node then ticks at
     1 kHz and no step is skipped, so model time keeps up with the clock."""
@@ -52,7 +53,7 @@ def test_raising_publish_rate_takes_effect_at_once_without_skipping(ros_context,
 
     node = MuscleNode(context=ros_context, parameter_overrides=[
         Parameter("dt_s", value=0.001), Parameter("publish_rate_hz", value=200.0),
-        Parameter("tick_source", value="thread")])
+        Parameter("tick_source", value=tick_source)])
     hook = _TickTimes()
     node.add_recorder(hook)
     spinner.add(node)

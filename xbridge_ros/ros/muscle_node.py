@@ -632,6 +632,7 @@ class MuscleNode(Node):
         midway between step boundaries.
         """
         with self._lock:
+            self.take_commands()  # what arrived before the reset is overridden by it
             loop = self._loop
             loop.reset()
             self._state_out.forget()
@@ -642,6 +643,7 @@ class MuscleNode(Node):
 
     def _reset_one_callback(self, name: str):
         def cb(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            self.take_commands()  # what arrived before the reset is overridden by it
             self._loop.reset_muscle(name)
             self._state_out.forget(self._loop.index(name))
             m = self._loop.muscles[self._loop.index(name)]
@@ -707,6 +709,10 @@ class MuscleNode(Node):
         for p in params:
             if p.name == "publish_rate_hz":
                 self._timer.timer_period_ns = int(round(1e9 / float(p.value)))
+                if not isinstance(self._timer, WallTicker):
+                    # an rcl timer keeps its next call time when its period changes (after
+                    # 0.1 -> 1000 Hz the rest of a 10 s period): due one new period from now
+                    self._timer.reset()
                 self._tick_intervals_ns.clear()  # the statistics are per period
                 self._last_tick_mono = None
             elif p.name == "cross_section_area_m2":
@@ -777,8 +783,11 @@ class MuscleNode(Node):
 
     @property
     def held_command(self) -> dict[str, float]:
-        """Driver command name -> value that the next tick will use."""
-        return self._cmd.snapshot()
+        """Driver command name -> value that the next tick will use (the commands waiting
+        on the polled topics are taken first, as that tick would)."""
+        with self._lock:
+            self.take_commands()
+            return self._cmd.snapshot()
 
     @property
     def lock(self) -> threading.RLock:
