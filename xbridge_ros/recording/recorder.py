@@ -44,6 +44,7 @@ import json
 import math
 import sys
 import threading
+import weakref
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
@@ -257,7 +258,7 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
 
 
 #: How often the background thread of a :class:`McapRecorder` writes what is queued, s.
-BACKGROUND_PERIOD_S = 0.005
+BACKGROUND_PERIOD_S = 0.02
 
 
 class McapRecorder:
@@ -322,8 +323,9 @@ class McapRecorder:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         if background:
-            self._thread = threading.Thread(target=self._run, daemon=True,
-                                            name="mcap_recorder")
+            self._thread = threading.Thread(
+                target=self._run, args=(weakref.ref(self), self._queue, self._stop),
+                daemon=True, name="mcap_recorder")
             self._thread.start()
 
     @property
@@ -361,17 +363,24 @@ class McapRecorder:
         except RecordingError as exc:  # e.g. a full disk: stop recording, keep running
             self._fail(exc)
 
-    def _run(self) -> None:
-        """The background thread: write what is queued, in order, then flush if due."""
-        q, stop = self._queue, self._stop
+    @staticmethod
+    def _run(ref: weakref.ref, q: deque, stop: threading.Event) -> None:
+        """The background thread: write what is queued, in order, then flush if due.
+
+        It holds the recorder weakly: a recorder dropped without :meth:`close` (its file
+        is then unfinished anyway) does not keep a thread waking for ever."""
         while True:
             stopping = stop.wait(BACKGROUND_PERIOD_S)
+            rec = ref()
+            if rec is None:
+                return
             while q:
                 write, args = q.popleft()
-                self._call(write, args)
-            if stopping:
+                rec._call(write, args)
+            if stopping or rec.closed:
                 return
-            self._call(self.writer.maybe_flush, ())
+            rec._call(rec.writer.maybe_flush, ())
+            del rec
 
     def on_command(self, t_ns: int, topic: str, value: float, accepted: bool,
                    reason: str) -> None:
