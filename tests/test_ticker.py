@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 
@@ -147,3 +148,43 @@ def test_a_longer_period_also_applies_to_the_current_sleep() -> None:
     t.cancel()
     with pytest.raises(ValueError):
         t.timer_period_ns = 0
+
+
+def _run_with_priority(priority: int) -> tuple[list, int | None]:
+    reports, policy = [], []
+
+    def tick() -> None:
+        if not policy:
+            policy.append(os.sched_getscheduler(0))  # the tick thread's own policy
+
+    t = WallTicker(1_000_000, tick, threading.Lock(), priority=priority,
+                   on_priority=reports.append)
+    t.start()
+    end = time.monotonic() + 5
+    while not policy and time.monotonic() < end:
+        time.sleep(0.01)
+    t.cancel(timeout_s=2)
+    return reports, policy[0] if policy else None
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling API")
+def test_tick_thread_priority_gives_sched_fifo_or_says_why_not(monkeypatch) -> None:
+    """priority > 0: the tick thread runs SCHED_FIFO if the OS allows it (reported None),
+    else it reports one line why and ticks with normal scheduling; 0 asks nothing."""
+    reports, policy = _run_with_priority(10)
+    assert len(reports) == 1
+    if reports[0] is None:
+        assert policy == os.SCHED_FIFO
+    else:
+        assert policy == os.SCHED_OTHER and "SCHED_FIFO priority 10" in reports[0]
+    reports, policy = _run_with_priority(0)
+    assert reports == [] and policy == os.SCHED_OTHER
+
+    def refuse(*args):
+        raise PermissionError(1, "Operation not permitted")
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    reports, policy = _run_with_priority(20)
+    assert policy == os.SCHED_OTHER and len(reports) == 1
+    assert "Operation not permitted" in reports[0] and "CAP_SYS_NICE" in reports[0]
+    with pytest.raises(ValueError, match="priority=100"):
+        WallTicker(1_000_000, lambda: None, threading.Lock(), priority=100)

@@ -189,6 +189,11 @@ class MuscleNode(Node):
         if v["tick_source"] not in TICK_SOURCES:
             raise NodeStartupError(f"parameter tick_source={v['tick_source']!r} must be one "
                                    f"of {', '.join(TICK_SOURCES)}")
+        self.tick_priority = ""
+        self._tick_priority_asked = int(v["tick_thread_priority"])
+        if int(v["tick_thread_priority"]) and (v["tick_source"] == "timer" or sim):
+            log.warning("tick_thread_priority applies to the tick thread only "
+                        "(tick_source thread, wall clock); ignored")
         if v["tick_source"] == "thread" and sim:
             raise NodeStartupError("parameter tick_source='thread' ticks on the wall clock "
                                    "only; use timer (or auto) with use_sim_time")
@@ -310,7 +315,9 @@ class MuscleNode(Node):
         if self.tick_source == "thread":
             self._timer = WallTicker(period_ns, self._on_timer, self._lock,
                                      on_error=self._on_tick_error,
-                                     name=f"{self.get_name()}_tick")
+                                     name=f"{self.get_name()}_tick",
+                                     priority=int(v["tick_thread_priority"]),
+                                     on_priority=self._on_tick_priority)
             # the thread starts when an executor first spins the node (like a timer)
             self._start_timer = self.create_timer(0.001, self._start_ticking)
         else:
@@ -526,6 +533,16 @@ class MuscleNode(Node):
             self._start_timer = None
             if not self._closed:
                 self._timer.start()
+
+    def _on_tick_priority(self, why: str | None) -> None:
+        """The tick thread asked for real-time scheduling: None if it took, else why not."""
+        #: What became of ``tick_thread_priority``: "" (not asked), "SCHED_FIFO <p>", or
+        #: the reason it was refused.
+        self.tick_priority = (f"SCHED_FIFO {self._tick_priority_asked}" if why is None
+                              else f"normal ({why})")
+        if why is not None:
+            self.get_logger().warning(f"tick_thread_priority: {why}; ticking with normal "
+                                      f"scheduling")
 
     def _on_tick_error(self, exc: BaseException) -> None:
         """The tick thread raised: log it; :func:`main` then ends the process with it."""

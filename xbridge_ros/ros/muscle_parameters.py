@@ -159,6 +159,12 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
         ' wall clock, timer under use_sim_time); thread is refused under use_sim_time',
         constraints=" | ".join(TICK_SOURCES)),
     ParameterSpec(
+        'tick_thread_priority', 0,
+        'real-time scheduling of the tick thread (tick_source thread): 1..99 = SCHED_FIFO at '
+        "that priority, as ros2_control's controller manager does (Linux; needs CAP_SYS_NICE "
+        'or an rtprio limit; refused: one warning, normal scheduling); 0 = normal',
+        range=(0, 99)),
+    ParameterSpec(
         'mode', 'length',
         'what the length-side command is: length = half-sarcomere length (length_cmd, nm); mtu = '
         'muscle-tendon length (mtu_length_cmd, m) through a series tendon; force = force '
@@ -246,7 +252,7 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
 PER_MUSCLE = tuple(n for n in MUSCLE_PARAMETERS if n not in (
     "muscles", "per_muscle_topics", "dt_s", "publish_rate_hz", "qos_depth", "qos_reliability",
     "qos_command_reliability", "timed_command_interpolation", "timed_command_max_lead_s",
-    "max_catchup_steps", "record_path", "executor", "tick_source"))
+    "max_catchup_steps", "record_path", "executor", "tick_source", "tick_thread_priority"))
 
 
 def muscle_parameter_specs(name: str, node_values: dict) -> list[ParameterSpec]:

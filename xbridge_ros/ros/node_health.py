@@ -119,6 +119,7 @@ class NodeHealth:
                     _kv("ticks", c["ticks"]), _kv("steps", node.loop.scheduler.steps_total),
                     _kv("skipped_steps", c["skipped"]), _kv("caught_up_ticks", c["caught_up"]),
                     _kv("max_steps_per_tick", node.max_steps_per_tick),
+                    _kv("tick_scheduling", node.tick_priority or "normal"),
                     _kv("rejected_commands", c["rejected"]),
                     _kv("unconverged_steps", c["unconverged"]),
                     _kv("recording", rec["state"]), _kv("recording_path", rec["path"]),

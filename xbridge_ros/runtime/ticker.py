@@ -56,6 +56,21 @@ def set_thread_timer_slack(ns: int) -> bool:
         return False
 
 
+def set_thread_fifo_priority(priority: int) -> str | None:
+    """Give the calling thread real-time scheduling (SCHED_FIFO, ``priority`` 1-99), as
+    ros2_control's controller manager does for its loop; None if it took, else the
+    one-line reason (not Linux, or not permitted: CAP_SYS_NICE or an rtprio limit in
+    /etc/security/limits.conf is needed)."""
+    if not hasattr(os, "sched_setscheduler"):
+        return "real-time scheduling is not available on this platform"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except (OSError, ValueError) as exc:
+        return (f"cannot set SCHED_FIFO priority {priority}: {exc.strerror or exc} (needs "
+                f"CAP_SYS_NICE or an rtprio limit for this user)")
+    return None
+
+
 class WallTicker:
     """Call ``callback()`` every ``period_ns`` nanoseconds of monotonic time on a thread.
 
@@ -68,14 +83,23 @@ class WallTicker:
         on_error: called with the exception if ``callback`` raises; ticking then stops
             (the exception is also kept in :attr:`error`).
         name: thread name.
+        priority: > 0: the thread asks for real-time scheduling, SCHED_FIFO at this
+            priority (1-99; Linux, needs CAP_SYS_NICE or an rtprio limit); 0: normal.
+        on_priority: called once from the thread with None if the priority was set, or
+            the one-line reason it was refused (ticking then goes on normally).
     """
 
     def __init__(self, period_ns: int, callback: Callable[[], None],
                  lock: threading.Lock | threading.RLock, *,
                  on_error: Callable[[BaseException], None] | None = None,
-                 name: str = "tick") -> None:
+                 name: str = "tick", priority: int = 0,
+                 on_priority: Callable[[str | None], None] | None = None) -> None:
         if int(period_ns) <= 0:
             raise ValueError(f"period_ns={period_ns} must be > 0")
+        if not 0 <= int(priority) <= 99:
+            raise ValueError(f"priority={priority} must be 0 (normal) or 1..99 (SCHED_FIFO)")
+        self._priority = int(priority)
+        self._on_priority = on_priority
         self._period_ns = int(period_ns)
         self._changed = threading.Event()  # set by the timer_period_ns setter
         self._callback = callback
@@ -124,6 +148,10 @@ class WallTicker:
 
     def _run(self) -> None:
         set_thread_timer_slack(TIMER_SLACK_NS)
+        if self._priority:
+            why = set_thread_fifo_priority(self._priority)
+            if self._on_priority is not None:
+                self._on_priority(why)
         mono, sleep, stop, changed = time.monotonic_ns, time.sleep, self._stop, self._changed
         wakeable_ns = int(WAKEABLE_SLEEP_S * 1e9)
         last = mono()  # deadline of the last tick (the grid's origin at start)
