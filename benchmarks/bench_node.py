@@ -26,7 +26,7 @@ and no skipped steps). ``--flood HZ`` adds a separate process that floods
 
 Usage: ``source scripts/env.sh; python benchmarks/bench_node.py [--window 3]
 [--rates 1000,2000,...] [--tick-source auto] [--executor auto]
-[--repeat 3] [--no-compare] [--flood 20000]``
+[--repeat 3] [--no-compare] [--flood 20000] [--record DIR] [--tick-priority 50]``
 """
 
 from __future__ import annotations
@@ -82,13 +82,13 @@ def pct(data: list[float], q: float) -> float:
 
 def run(rate: float, window: float, flood: float, exe: str,
         executor: str = "auto", tick_source: str = "auto",
-        subscribe_all: bool = False, record: str = "") -> dict:
+        subscribe_all: bool = False, record: str = "", priority: int = 0) -> dict:
     """One measurement at tick rate ``rate`` Hz; returns the figures."""
     dt = 1.0 / rate
-    extra = []
+    extra = ["-p", f"tick_thread_priority:={priority}"] if priority else []
     if record:  # a fresh recording directory per run
         import tempfile
-        extra = ["-p", f"record_path:={tempfile.mkdtemp(dir=record)}/run"]
+        extra += ["-p", f"record_path:={tempfile.mkdtemp(dir=record)}/run"]
     node_proc = subprocess.Popen(
         [exe, "--ros-args", "-p", f"publish_rate_hz:={rate}", "-p", f"dt_s:={dt!r}",
          "-p", "initial_activation:=1.0", "-p", "qos_depth:=100",
@@ -207,6 +207,8 @@ def main() -> int:
                     help="also flood length_cmd at this many messages/s")
     ap.add_argument("--record", default="",
                     help="record every run (record_path under this directory)")
+    ap.add_argument("--tick-priority", type=int, default=0,
+                    help="the node's tick_thread_priority (SCHED_FIFO 1..99; 0 normal)")
     a = ap.parse_args()
     exe = shutil.which("muscle_node") or os.path.join(sys.prefix, "bin", "muscle_node")
     os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
@@ -242,7 +244,8 @@ def main() -> int:
         print(f"rate sweep with tick_source {a.tick_source}, executor {a.executor}:")
     best = None
     for rate in [float(x) for x in a.rates.split(",")]:
-        r = run(rate, a.window, a.flood, exe, a.executor, a.tick_source, record=a.record)
+        r = run(rate, a.window, a.flood, exe, a.executor, a.tick_source, record=a.record,
+                priority=a.tick_priority)
         show(r)
         if r["achieved"] >= 0.95 * rate and r["skipped"] == 0:
             best = r
