@@ -24,6 +24,7 @@
     record_path: ""             # recording output; "" = off (read-only)
     executor: auto              # events (wall clock) / single_threaded (sim time) | single_threaded | events (read-only)
     tick_source: auto           # thread (own wall-clock thread, least CPU) | timer (rclpy timer) | auto (read-only)
+    tick_thread_priority: 0     # 1..99: SCHED_FIFO tick thread (needs CAP_SYS_NICE or rtprio); 0 normal (read-only)
     use_sim_time: false         # true: model time follows /clock
     # ---- modes (docs/muscle_node.md "Modes"; all read-only)
     mode: length                # length (length_cmd, nm) | mtu (mtu_length_cmd, m) | force (force_cmd)
