@@ -23,13 +23,17 @@ the last step once. The tick comes from a thread of the node's own on the wall c
 (``tick_source`` auto/thread, :class:`~xbridge_ros.runtime.ticker.WallTicker`; it starts when the
 node is first spun) or from an rclpy timer (``tick_source`` timer, and always under
 ``use_sim_time``, where ticks follow ``/clock``). Ticks, services, parameter changes and
-recorder writes hold one lock, so they never interleave; a command callback stores its
-value without it (one dict store, which the tick copies: both atomic under the GIL).
+recorder writes hold one lock, so they never interleave. The per-muscle Float64 command
+topics are polled: each tick first takes the messages waiting on them (raw CDR bytes, in
+arrival order; :meth:`MuscleNode.take_commands`); array and stamped commands come through
+the executor, whose callbacks store values without the lock (a dict store, which the
+tick copies: both atomic under the GIL).
 
 Command holding (the sentence of the docs): every model step of a tick uses the
 commands (activation or calcium, length, MTU length or force, gammas) of the latest
 valid messages received before that tick started; a message arriving while a tick
-runs takes effect at the next tick.
+runs takes effect at the next tick. Up to ``qos_depth`` messages per polled topic wait
+between two ticks (KEEP_LAST: a faster stream loses its oldest ones).
 
 Recording hooks: objects added with :meth:`MuscleNode.add_recorder` receive every
 received command, every applied :class:`~xbridge_ros.runtime.scheduler.TickRecord` and every
@@ -431,8 +435,8 @@ class MuscleNode(Node):
         gets a best-effort twin subscription with the same callback (logged once; a
         reliable publisher then delivers to both, which holding a value tolerates).
         ``raw``: the callback takes the message's CDR bytes (no message object).
-        ``polled``: no executor takes its messages; each tick does (:meth:`take_commands`),
-        calling ``callback`` per message in arrival order."""
+        ``polled``: no executor takes its messages; each tick does (:meth:`take_commands`)
+        and calls ``callback`` once with the list of them, in arrival order."""
         twin: list[Any] = []
 
         def create(profile: Any, **kw: Any) -> Any:
