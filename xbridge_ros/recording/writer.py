@@ -254,26 +254,20 @@ class RecordingWriter:
         """Write one message: ``value`` is a float (Float64), bool (Bool) or float sequence /
         numpy array (Float64MultiArray). ``log_time_ns``/``publish_time_ns`` are integer ns
         (publish time defaults to the log time)."""
-        self._write_pairs(log_time_ns, ((topic, value),), publish_time_ns)
+        self._write_items(((topic, log_time_ns, value),), publish_time_ns)
 
     def write_many(
         self, log_time_ns: int, items: Mapping[str, Any] | Iterable[tuple[str, Any]]
     ) -> None:
         """Write several messages sharing one log time in ns, e.g. the topics of one tick:
         ``items`` is ``{topic: value}`` or an iterable of ``(topic, value)`` pairs."""
-        self._write_pairs(log_time_ns, items.items() if isinstance(items, Mapping) else items,
-                          None)
+        pairs = items.items() if isinstance(items, Mapping) else items
+        self._write_items(((topic, log_time_ns, value) for topic, value in pairs), None)
 
     def write_each(self, items: Iterable[tuple[str, int, Any]]) -> None:
         """Write several messages, each with its own log time: ``(topic, log_time_ns,
         value)`` items, in order (e.g. the commands received between two ticks)."""
         self._write_items(items, None)
-
-    def _write_pairs(self, log_time_ns: int, pairs: Iterable[tuple[str, Any]],
-                     publish_time_ns: int | None) -> None:
-        """:meth:`write` and :meth:`write_many`: the messages of one log time."""
-        self._write_items(((topic, log_time_ns, value) for topic, value in pairs),
-                          publish_time_ns)
 
     def _write_items(self, items: Iterable[tuple[str, int, Any]],
                      publish_time_ns: int | None) -> None:

@@ -104,7 +104,6 @@ class MuscleStateOutputs:
                        for k, (d, m) in slots.items()}
         self._states = JointStateEncoder(list(labels), (n, n, n))
         self._activity = JointStateEncoder(names, (len(names), 0, 0))
-        self._force_key = "force"
         # the last two ticks' [outputs, stamp ns, muscles reset before it, lengths or None]:
         # the velocity is taken between them only when a state is published
         self._prev: list | None = None
@@ -150,7 +149,7 @@ class MuscleStateOutputs:
             vel = (pos - self._lengths(self._prev)) / dt
             if reset:
                 vel[list(reset)] = 0.0
-        force = output_column(values, self._keys, self._force_key)
+        force = output_column(values, self._keys, "force")
         self._pub.publish(self._states.encode(t_ns, pos, vel, force))
 
     def _emit_activity(self) -> None:

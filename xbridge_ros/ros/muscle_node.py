@@ -369,8 +369,14 @@ class MuscleNode(Node):
     # --------------------------------------------------------------- commands
     def hold_command(self, i: int, topic: str, value: float) -> None:
         """A command for muscle ``i`` on its command topic ``topic`` (unprefixed key)."""
+        self.hold_commands(i, topic, (value,))
+
+    def hold_commands(self, i: int, topic: str, values: Sequence[float]) -> None:
+        """Commands for muscle ``i`` on ``topic``, in arrival order (the last good one is
+        held; while recording each is logged, all with one clock reading)."""
         if not self._recorders:
-            self._hold(i, topic, value)
+            for v in values:
+                self._hold(i, topic, v)
             return
         # while recording, store and log under the lock together, so that no tick runs
         # between them: the command log stays in cause-and-effect order with the tick
@@ -379,8 +385,10 @@ class MuscleNode(Node):
         # recorders, so that a command flood does not take the lock (and the interpreter)
         # from the tick thread for an encode and a write per message.
         with self._lock:
-            ok, reason = self._hold(i, topic, value)
-            self._command_log.append((self._now_ns(), i, topic, float(value), ok, reason))
+            t_ns, log = self._now_ns(), self._command_log
+            for v in values:
+                ok, reason = self._hold(i, topic, v)
+                log.append((t_ns, i, topic, float(v), ok, reason))
 
     def record_command(self, i: int, topic: str, value: float) -> None:
         """Log an accepted command of muscle ``i`` to the recorders without holding it (a
@@ -509,14 +517,7 @@ class MuscleNode(Node):
                 except RecordingError as exc:  # not a CDR Float64 (no rclpy publisher's)
                     cmd.rejected_total += 1
                     warn.report(f"rejected {topic} command: {exc}")
-            if not self._recorders:
-                for v in values:
-                    self._hold(i, topic, v)
-                return
-            t_ns, log = self._now_ns(), self._command_log  # taken together: one time
-            for v in values:
-                ok, reason = self._hold(i, topic, v)
-                log.append((t_ns, i, topic, v, ok, reason))
+            self.hold_commands(i, topic, values)
         return cb
 
     # ------------------------------------------------------------------- tick

@@ -96,8 +96,7 @@ class CommandSet:
             self.rejected_total += 1
             raise
         self.values[self._specs[topic].name] = v
-        for changed, key in self._watchers:
-            changed.add(key)
+        self._changed()
         return v
 
     def hold(self, name: str, value: float) -> None:
@@ -106,13 +105,16 @@ class CommandSet:
         if name not in self.values:
             raise KeyError(f"no command {name!r} (commands: {', '.join(self.values)})")
         self.values[name] = value
-        for changed, key in self._watchers:
-            changed.add(key)
+        self._changed()
 
     def reset(self) -> None:
         """Back to the initial values."""
         for s in self._specs.values():
             self.values[s.name] = s.initial
+        self._changed()
+
+    def _changed(self) -> None:
+        """A held value changed (after it was stored): tell the watchers."""
         for changed, key in self._watchers:
             changed.add(key)
 
