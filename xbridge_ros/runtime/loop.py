@@ -36,7 +36,7 @@ import numpy as np
 from ..core.driver import MuscleDriver
 from ..core.model import HalfSarcomereBatch, ModelInputError
 from .commands import CommandSet
-from .modes import is_plain_length_mode, mode_topics, published_outputs
+from .modes import BASE_OUTPUTS, is_plain_length_mode, mode_topics, published_outputs
 from .scheduler import StepScheduler, TickPlan, TickRecord
 from .timed import TimedCommands
 
@@ -259,11 +259,9 @@ class SetOutputs(Sequence):
         """Per muscle, its outputs in its output keys' order."""
         if self._rows is None:
             out: list[tuple] = [()] * len(self._keys)
-            if self._cols:
-                c = self._cols
-                for i, row in zip(self._plain.tolist(), zip(
-                        c["force"].tolist(), c["bound_fraction"].tolist(),
-                        c["slack"].tolist(), c["hs_length"].tolist())):
+            if self._cols:  # a plain muscle's outputs are BASE_OUTPUTS, in that order
+                cols = (self._cols[k].tolist() for k in BASE_OUTPUTS)
+                for i, row in zip(self._plain.tolist(), zip(*cols)):
                     out[i] = row
             for i, row in self._singles.items():
                 out[i] = row
