@@ -87,7 +87,7 @@ class MuscleStateOutputs:
         n = len(muscles)
         self._keys = tuple(m.output_keys for m in muscles)
         # SI length: fibre (n_hs x hs_length) in length and force mode, fibre + tendon in mtu
-        self._mtu = np.array([m.config.mode == "mtu" for m in muscles])
+        self._mtu = np.flatnonzero([m.config.mode == "mtu" for m in muscles])  # indices
         self._scale = np.array([m.config.n_half_sarcomeres_in_series * 1e-9 for m in muscles])
         # muscle_activity: per output key, (positions in the message, muscle indices)
         names: list[str] = []
@@ -132,7 +132,7 @@ class MuscleStateOutputs:
         if entry[3] is None:
             values, keys = entry[0], self._keys
             length = output_column(values, keys, "hs_length") * self._scale
-            if self._mtu.any():
+            if self._mtu.size:
                 mtu = self._mtu
                 length[mtu] = (output_column(values, keys, "fiber_length")
                                + output_column(values, keys, "tendon_length"))[mtu]
