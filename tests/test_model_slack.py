@@ -58,6 +58,11 @@ def test_slack_rule_parameters_have_spec_defaults_and_round_trip(tmp_path):
     assert HalfSarcomereParams.from_dict(old) == p
     pinned = HalfSarcomereParams.from_dict({**OFF, **old})
     assert pinned.force_tolerance_N_per_m2 == 0.0 and pinned.slack_min_bound_fraction == 0.0
+    assert p.slack_only_when_shortened is True and pinned.slack_only_when_shortened is False
+    r = p.replace(slack_only_when_shortened=False)
+    assert HalfSarcomereParams.from_json(r.to_json()) == r
+    r.to_yaml(tmp_path / "r.yaml")
+    assert HalfSarcomereParams.from_yaml(tmp_path / "r.yaml") == r
 
 
 @pytest.mark.parametrize("changes, message", [
@@ -67,6 +72,9 @@ def test_slack_rule_parameters_have_spec_defaults_and_round_trip(tmp_path):
     ({"slack_min_bound_fraction": -1e-12}, "slack_min_bound_fraction=-1e-12 must be in"),
     ({"slack_min_bound_fraction": 1.5}, "slack_min_bound_fraction=1.5 must be in"),
     ({"slack_min_bound_fraction": True}, "slack_min_bound_fraction=True is not a number"),
+    ({"slack_only_when_shortened": 1}, "slack_only_when_shortened=1 is not true or false"),
+    ({"slack_only_when_shortened": "yes"},
+     "slack_only_when_shortened='yes' is not true or false"),
 ])
 def test_bad_slack_rule_parameters_are_refused_by_name(changes, message):
     with pytest.raises(ParameterError, match=message):
@@ -192,27 +200,52 @@ def test_passive_force_keeps_the_slack_rule_where_it_bears_force(backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_after_the_demo_deactivates_a_still_muscle_returns_to_its_command(backend):
-    # docs/figures/demo.png, grey band at ~5.5 s: after the demo's relax segment the
-    # inactive muscle is held at the constant 1240 nm command. The heads left from the
-    # release (x in -6..-3 nm, detaching at 3 s^-1) outlive the others, so the bridge
-    # force turns negative (-2e-3 N m^-2 at 1.3 s, far above the force tolerance: real
-    # kinetics, not rounding) and MODEL_SPEC's slack rule lets the half-sarcomere
-    # lengthen ahead of the command while heads stay bound. Once (almost) nothing is
-    # bound the unloaded rule returns it to the command for good; before the rules it
-    # stayed slack, nm longer than the command, for ever.
+def test_an_inactive_still_muscle_is_never_slack(backend):
+    # docs/figures/demo.png: after the demo's relax segment the inactive muscle is held
+    # at its constant 1240 nm command. The heads left from the release (x in -6..-3 nm,
+    # detaching at 3 s^-1) outlive the others, so from ~1.3 s the bridge force is truly
+    # negative (-2e-3 N m^-2 at f_bound ~3e-4: kinetics, not rounding). The thesis's slack
+    # comes from shortening ("when the muscle is shortened too quickly"), so a held
+    # muscle bears that force at its command: never slack, never off its command.
     ex = expand(load_protocol("demo"))
     T = 7000
     tail_cmd = float(ex.variant(0)[2][-1])
     out, fb_before = _demo_tail(ex.params[0], backend, T, tail_cmd)
-    unloaded = fb_before < 1e-9
-    assert unloaded.any() and np.all(unloaded[np.argmax(unloaded):])
-    assert np.all(out["hs_length"][unloaded] == tail_cmd)
-    assert not out["slack"][unloaded].any()
-    assert out["hs_length"].min() >= tail_cmd  # it never ran shorter than the command
-    if backend == FAST:  # the rules off (one backend is enough): slack for ever
+    assert not out["slack"].any()
+    assert np.all(out["hs_length"] == tail_cmd)
+    negative = out["force"] < -1e-6  # the case: real negative force with heads bound
+    assert np.any(negative & (fb_before > 1e-5))
+    # the onset rule off (tolerance and unloaded rule on): slack for seconds, lengthening
+    # ahead of the command while heads stay bound, until the unloaded rule returns it
+    onset_off = ex.params[0].replace(slack_only_when_shortened=False)
+    old, fb_old = _demo_tail(onset_off, backend, T, tail_cmd)
+    assert old["slack"].sum() > 1000 and old["hs_length"].max() > tail_cmd + 5.0
+    assert np.all(old["hs_length"][fb_old < 1e-9] == tail_cmd)
+    if backend == FAST:  # all rules off (one backend is enough): slack for ever
         old, _ = _demo_tail(ex.params[0].replace(**OFF), backend, T, tail_cmd)
         assert old["slack"][-1] and old["hs_length"][-1] > tail_cmd + 1.0
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_negative_force_makes_only_a_shortening_step_slack(backend):
+    # one still muscle with a truly negative force (heads at x = -x_ps - 2 nm), then
+    # three steps: held and lengthened by 0.1 nm stay on the command bearing the negative
+    # force; shortened by 0.1 nm it falls slack (longer than the command, zero force)
+    for dL, slack in ((0.0, False), (0.1, False), (-0.1, True)):
+        hs = HalfSarcomere(backend=backend)
+        state = hs.get_state()
+        p = hs.params
+        n = np.zeros_like(hs.x_nm)
+        n[int(np.argmin(np.abs(hs.x_nm + p.x_ps_nm + 2.0)))] = 1e-3
+        state["n"] = n[None, :]
+        hs.set_state(state)
+        assert hs.last.force < -1.0
+        r = hs.step(DT, 0.0, L0 + dL)
+        assert r.slack == slack, dL
+        if slack:
+            assert r.hs_length > L0 + dL and abs(r.force) < 1e-6
+        else:
+            assert r.hs_length == L0 + dL and r.force < -1.0
 
 
 def _demo_tail(params, backend: str, T: int, tail_cmd: float):

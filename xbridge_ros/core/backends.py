@@ -90,6 +90,7 @@ class CellConstants:
         self.offset = arr("passive_offset_N_per_m2")
         self.force_tolerance = arr("force_tolerance_N_per_m2")
         self.min_bound = arr("slack_min_bound_fraction")
+        self.shortened_only = np.array([p.slack_only_when_shortened for p in ps])
         rates = [rates_per_s(p) for p in ps]
         self.f = np.array([r[0] for r in rates])
         self.g = np.array([r[1] for r in rates])
@@ -205,7 +206,10 @@ class NumpyBackend:
         # |F0| <= force tolerance counts as zero force (MODEL_SPEC "Slack").
         bound = F0 + ds * (cl.K * cl.compliance * fb0 + cl.passive_slope(L))
         tol = cl.force_tolerance
-        maybe = (F0 < -tol) | ((ds < 0) & ((np.abs(F0) <= tol) | (bound <= 0)))
+        # negative force makes a step slack only if it shortens, unless the onset rule
+        # is off (MODEL_SPEC "Slack", as the thesis: slack when shortened too quickly)
+        maybe = (((F0 < -tol) & ((ds < 0) | ~cl.shortened_only))
+                 | ((ds < 0) & ((np.abs(F0) <= tol) | (bound <= 0))))
         if np.any(maybe):
             # nothing bound and no passive force over the step's lengths (passive force
             # never falls with length): unloaded, the step is ordinary length control
@@ -327,6 +331,8 @@ class NumpyBackend:
                 return None
             s0 = 0.0
         else:
+            if ds >= 0 and cl.shortened_only[i]:  # held or lengthened: not slack
+                return None
             s0 = self._find_zero(i, n_row, L, F0, -math.inf)
             if L + s0 <= target:
                 return None

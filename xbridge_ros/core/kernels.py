@@ -66,6 +66,7 @@ from .numerics import (  # noqa: E402, F401  (re-exported: the model reads them 
     P_MINL,
     P_OFFSET,
     P_PCODE,
+    P_SHORTONLY,
     P_SIGMA,
     P_THICK,
     P_THIN,
@@ -482,6 +483,8 @@ def _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst):
             return 0.0, NONE
         s0 = 0.0
     else:
+        if ds >= 0 and c[P_SHORTONLY] != 0.0:  # held or lengthened: not slack
+            return 0.0, NONE
         s0, st = _find_zero(n, c, L, D0, fb0, F0, -math.inf)
         if st != OK:
             return 0.0, st
@@ -526,7 +529,7 @@ def _cell_step(n, c, L, fb0, D0, fa, cmd, w1, w2, dst):
     ds = target - L
     F0 = c[P_K] * D0 + _passive(c, L)
     tol = c[P_FTOL]
-    if F0 < -tol or (ds < 0 and (abs(F0) <= tol or
+    if (F0 < -tol and (ds < 0 or c[P_SHORTONLY] == 0.0)) or (ds < 0 and (abs(F0) <= tol or
                                  F0 + ds * (c[P_K] * c[P_C] * fb0 + _passive_slope(c, L)) <= 0)):
         # unless unloaded: nothing bound, no passive force up to max(L, target)
         if not (fb0 < c[P_MINFB] and _passive(c, max(L, target)) == 0.0):
@@ -613,8 +616,8 @@ def _frozen():
     """The shared numbers (numerics.fingerprint()) as this module's compiled code has them."""
     return (ROOT_TOLERANCE_NM, ROOT_MAX_ITERATIONS, ZERO_SEARCH_LIMIT_NM, TINY,
             P_THIN, P_THICK, P_MAXOV, P_FALLOFF, P_K, P_C, P_MINL, P_PCODE, P_KP, P_LS,
-            P_SIGMA, P_LSCALE, P_OFFSET, P_DX, P_FTOL, P_MINFB, P_DT, C_XV, S_N, S_L,
-            S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT)
+            P_SIGMA, P_LSCALE, P_OFFSET, P_DX, P_FTOL, P_MINFB, P_DT, P_SHORTONLY, C_XV, S_N,
+            S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT)
 
 
 def _code_digest(fn) -> int:

@@ -17,7 +17,9 @@ One step, as MODEL_SPEC orders it (length control):
 Slack: before the step, L_zero, the length at which the present distribution
 would bear zero total force, is found by a bracketed root search (a force within
 ``force_tolerance_N_per_m2`` counts as zero: L_zero is the current length). If the
-command is shorter than L_zero the step is slack: move to L_zero, run the kinetics
+command is shorter than L_zero the step is slack (with ``slack_only_when_shortened``,
+the default, only if the command is also shorter than the current length: a held or
+lengthened muscle bears a negative force at its command): move to L_zero, run the kinetics
 without a shift, find L_zero again, set L = max(L_zero, command) and shift by the
 difference. With (almost) nothing bound (f_bound < ``slack_min_bound_fraction``)
 and no passive force over the step's lengths the half-sarcomere is unloaded and

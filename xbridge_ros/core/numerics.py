@@ -36,6 +36,7 @@ PASSIVE_CODES = {"off": 0, "linear": 1, "exponential": 2}
 P_THIN, P_THICK, P_MAXOV, P_FALLOFF, P_K, P_C, P_MINL, P_PCODE = 0, 1, 2, 3, 4, 5, 6, 7
 P_KP, P_LS, P_SIGMA, P_LSCALE, P_OFFSET, P_DX = 8, 9, 10, 11, 12, 13
 P_FTOL, P_MINFB, P_DT = 14, 15, 16  # force tolerance, slack_min_bound_fraction, dt (s)
+P_SHORTONLY = 17  # slack_only_when_shortened (1.0 / 0.0)
 #: where x + x_ps starts in a constants row (then decay, then gain, nb values each)
 C_XV = 24  # (a multiple of 8: the per-bin arrays start 64-byte aligned in a row)
 #: where n starts in a state row; before it: L, L_cmd, f_act, sum n, sum n (x + x_ps), cached
@@ -67,6 +68,7 @@ def constant_columns(cells) -> dict[int, np.ndarray]:
         P_LS: cells.Ls, P_SIGMA: cells.sigma, P_LSCALE: cells.lscale,
         P_OFFSET: cells.offset, P_DX: np.full(cells.n_cells, cells.dx_nm),
         P_FTOL: cells.force_tolerance, P_MINFB: cells.min_bound,
+        P_SHORTONLY: cells.shortened_only.astype(np.float64),
     }
 
 
@@ -98,5 +100,5 @@ def fingerprint() -> tuple:
     """Every number above that the compiled kernels freeze in (see kernels._frozen)."""
     return (ROOT_TOLERANCE_NM, ROOT_MAX_ITERATIONS, ZERO_SEARCH_LIMIT_NM, TINY,
             P_THIN, P_THICK, P_MAXOV, P_FALLOFF, P_K, P_C, P_MINL, P_PCODE, P_KP, P_LS,
-            P_SIGMA, P_LSCALE, P_OFFSET, P_DX, P_FTOL, P_MINFB, P_DT, C_XV, S_N, S_L,
-            S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT)
+            P_SIGMA, P_LSCALE, P_OFFSET, P_DX, P_FTOL, P_MINFB, P_DT, P_SHORTONLY, C_XV, S_N,
+            S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT)

@@ -68,7 +68,11 @@ class HalfSarcomereParams:
         make the half-sarcomere slack). ``slack_min_bound_fraction``: below this
         bound fraction, with no passive force over the step's lengths, the
         half-sarcomere is unloaded and follows the command (ordinary length
-        control, not slack). Both 0 give the model from before these rules.
+        control, not slack). ``slack_only_when_shortened`` (default true): a
+        step falls slack only when its command is shorter than the current length
+        (the thesis: slack "occurs when the muscle is shortened too quickly"); a
+        muscle held or lengthened bears a negative bridge force at its command
+        instead. :meth:`slack_rules_off` gives the model from before these rules.
     Time step
         ``recommended_dt_s`` (s): the model step the set is made for; 0 (default) makes no
         recommendation. Fast rates need a short step (``skeletal_fast``: 1e-4 s, converged
@@ -118,6 +122,7 @@ class HalfSarcomereParams:
     min_length_nm: float = 815.0
     force_tolerance_N_per_m2: float = 1e-6
     slack_min_bound_fraction: float = 1e-9
+    slack_only_when_shortened: bool = True
     #: free-text provenance, kept with recordings; not used by the equations
     description: str = field(default="", compare=False)
 
@@ -178,7 +183,11 @@ class HalfSarcomereParams:
         self._validate_slack()
 
     def _validate_slack(self) -> None:
-        """The slack section: tolerances >= 0, the bound fraction at most 1."""
+        """The slack section: tolerances >= 0, the bound fraction at most 1, the onset
+        rule a bool."""
+        if not isinstance(self.slack_only_when_shortened, bool):
+            raise ParameterError(f"parameter slack_only_when_shortened="
+                                 f"{self.slack_only_when_shortened!r} is not true or false")
         if self.force_tolerance_N_per_m2 < 0:
             raise ParameterError(f"parameter force_tolerance_N_per_m2="
                                  f"{self.force_tolerance_N_per_m2!r} must be >= 0")
@@ -187,12 +196,14 @@ class HalfSarcomereParams:
                                  f"{self.slack_min_bound_fraction!r} must be in [0, 1]")
 
     @staticmethod
-    def slack_rules_off() -> dict[str, float]:
-        """The slack-section values of the model before MODEL_SPEC's force tolerance and
-        unloaded rule (both 0: bit-identical to it); for records whose params lack them,
+    def slack_rules_off() -> dict[str, float | bool]:
+        """The slack-section values of the model before MODEL_SPEC's force tolerance, the
+        unloaded rule and the shortening onset (0, 0, false: bit-identical to it); for
+        records whose params lack them,
         e.g. ``HalfSarcomereParams.from_dict({**HalfSarcomereParams.slack_rules_off(),
         **recorded})``."""
-        return {"force_tolerance_N_per_m2": 0.0, "slack_min_bound_fraction": 0.0}
+        return {"force_tolerance_N_per_m2": 0.0, "slack_min_bound_fraction": 0.0,
+                "slack_only_when_shortened": False}
 
     # ------------------------------------------------------------ derived values
     @property

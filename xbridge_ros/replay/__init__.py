@@ -164,13 +164,14 @@ def _meta_float(meta: dict[str, str], key: str) -> float:
 
 
 #: The slack settings added to the model after the first recordings were made; a recorded
-#: parameter set without them ran without them (0: no force tolerance, no unloaded rule).
-_LEGACY_SLACK = {"force_tolerance_N_per_m2": 0.0, "slack_min_bound_fraction": 0.0}
+#: parameter set without one ran without it (no force tolerance, no unloaded rule, slack
+#: at any step).
+_LEGACY_SLACK = HalfSarcomereParams.slack_rules_off()
 
 
 def _legacy_slack(data: object) -> object:
     """``data`` (recorded JSON) with every half-sarcomere parameter set that lacks the
-    slack settings of :data:`_LEGACY_SLACK` given them as 0, so that a recording made
+    slack settings of :data:`_LEGACY_SLACK` given them off, so that a recording made
     before they existed replays as it ran (nested sets too: the spindle's fibres)."""
     if isinstance(data, dict):
         out = {k: _legacy_slack(v) for k, v in data.items()}
