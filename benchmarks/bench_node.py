@@ -22,7 +22,9 @@ the baseline run in the same benchmark: an rclpy timer on the SingleThreadedExec
 (the tick source before the node's own tick thread). Then, with the chosen pair, at
 increasing rates up to the highest one that is sustained (achieved >= 95 % of requested
 and no skipped steps). ``--flood HZ`` adds a separate process that floods
-``length_cmd`` at about HZ messages/s.
+``length_cmd`` at about HZ messages/s; the window starts 1 s after the flood does (the
+flooder's start-up and discovery take seconds) and the rate it really sent in the window
+is printed.
 
 Usage: ``source scripts/env.sh; python benchmarks/bench_node.py [--window 3]
 [--rates 1000,2000,...] [--tick-source auto] [--executor auto]
@@ -49,7 +51,7 @@ from std_msgs.msg import Bool, Float64
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 FLOOD = """
-import sys, time, rclpy
+import signal, sys, time, rclpy
 from std_msgs.msg import Float64
 rclpy.init()
 n = rclpy.create_node("flooder")
@@ -57,10 +59,18 @@ p = n.create_publisher(Float64, "length_cmd", 10)
 period, m = 1.0 / float(sys.argv[1]), Float64(data=1160.0)
 while p.get_subscription_count() == 0:
     time.sleep(0.01)
+sent, mark = 0, [0, time.monotonic()]
+def report(*_):  # SIGUSR1: messages and seconds since the last report
+    now = time.monotonic()
+    print(sent - mark[0], now - mark[1], flush=True)
+    mark[:] = [sent, now]
+signal.signal(signal.SIGUSR1, report)
+print("flooding", flush=True)
 t = time.monotonic()
 while True:
     for _ in range(100):
         p.publish(m)
+    sent += 100
     t += 100 * period
     d = t - time.monotonic()
     if d > 0:
@@ -88,7 +98,9 @@ def run(rate: float, window: float, flood: float, exe: str,
     extra = ["-p", f"tick_thread_priority:={priority}"] if priority else []
     if record:  # a fresh recording directory per run
         import tempfile
-        extra += ["-p", f"record_path:={tempfile.mkdtemp(dir=record)}/run"]
+        os.makedirs(record, exist_ok=True)
+        run_dir = f"{tempfile.mkdtemp(dir=record)}/run"
+        extra += ["-p", f"record_path:={run_dir}"]
     node_proc = subprocess.Popen(
         [exe, "--ros-args", "-p", f"publish_rate_hz:={rate}", "-p", f"dt_s:={dt!r}",
          "-p", "initial_activation:=1.0", "-p", "qos_depth:=100",
@@ -123,12 +135,17 @@ def run(rate: float, window: float, flood: float, exe: str,
         while (pub.get_subscription_count() == 0 or len(arrivals) < 100) \
                 and time.monotonic() < end:
             time.sleep(0.05)
-        if flood:
-            flooder = subprocess.Popen([sys.executable, "-c", FLOOD, str(flood)])
+        if flood:  # measure only once the flood runs (its start-up and discovery take s)
+            flooder = subprocess.Popen([sys.executable, "-c", FLOOD, str(flood)],
+                                       stdout=subprocess.PIPE, text=True)
+            if flooder.stdout.readline().strip() != "flooding":
+                raise RuntimeError("the flooder did not start")
         time.sleep(1.0)  # settle
+        if flooder:
+            flooder.send_signal(signal.SIGUSR1)  # the flooder's count starts here
         with lock:
             arrivals.clear()
-        c0, w0 = cpu_seconds(node_proc.pid), time.monotonic()
+        c0, w0, u0 = cpu_seconds(node_proc.pid), time.monotonic(), time.time_ns()
         sends: list[int] = []
         length = 1160.0
         while time.monotonic() - w0 < window:
@@ -136,7 +153,13 @@ def run(rate: float, window: float, flood: float, exe: str,
             length = 1161.0 if length == 1160.0 else 1160.0
             sends.append(time.monotonic_ns())
             pub.publish(Float64(data=length))
-        c1, w1 = cpu_seconds(node_proc.pid), time.monotonic()
+        c1, w1, u1 = cpu_seconds(node_proc.pid), time.monotonic(), time.time_ns()
+        flood_sent = float("nan")
+        if flooder:
+            flooder.send_signal(signal.SIGUSR1)
+            flooder.stdout.readline()  # the settle second
+            n_sent, secs = flooder.stdout.readline().split()
+            flood_sent = int(n_sent) / float(secs)
         time.sleep(0.05)
     finally:
         if flooder:
@@ -165,6 +188,9 @@ def run(rate: float, window: float, flood: float, exe: str,
                 lat.append((t - s) / 1e3)
                 break
             prev = v
+    node_rate = float("nan")
+    if record:  # the node's own tick rate over the window: its recorded force messages
+        node_rate = _recorded_rate(run_dir, u0, u1)
     m = re.search(r"skipped_steps=(\d+).*tick_interval_us_p99=([\d.]+).*"
                   r"tick_jitter_us_p99=([\d.]+)", err)
     return {
@@ -177,7 +203,18 @@ def run(rate: float, window: float, flood: float, exe: str,
         "cpu": 100 * (c1 - c0) / (w1 - w0),
         "lat_med": statistics.median(lat) if lat else float("nan"),
         "lat_p99": pct(lat, 0.99), "n_lat": len(lat), "n_sent": len(sends),
+        "flood_sent": flood_sent, "node_rate": node_rate,
     }
+
+
+def _recorded_rate(run_dir: str, t0_ns: int, t1_ns: int) -> float:
+    """Ticks per second in a recording between two wall times (ns): its ``force``
+    messages, one per tick, by log time (the node's clock)."""
+    from xbridge_ros.recording import read_recording
+    rec = read_recording(run_dir, topics=lambda t: t.endswith("/force"))
+    (times,) = [rec.times_ns(t) for t in rec.messages]
+    n = int(((times >= t0_ns) & (times < t1_ns)).sum())
+    return n / ((t1_ns - t0_ns) / 1e9)
 
 
 def show(r: dict) -> None:
@@ -185,7 +222,11 @@ def show(r: dict) -> None:
           f"{r['jit_med']:7.1f} us p99 {r['jit_p99']:8.1f} us (node-side tick jitter p99 "
           f"{r['node_jit_p99']:.0f} us)  CPU {r['cpu']:5.1f} %  cmd->force latency med "
           f"{r['lat_med']:7.1f} us max-ish(p99) {r['lat_p99']:8.1f} us "
-          f"[{r['n_lat']}/{r['n_sent']}]  skipped {r['skipped']}", flush=True)
+          f"[{r['n_lat']}/{r['n_sent']}]  skipped {r['skipped']}"
+          + (f"  flood sent {r['flood_sent']:.0f} msg/s" if r["flood_sent"] == r["flood_sent"]
+             else "")
+          + (f"  node ticks {r['node_rate']:.1f} Hz (recorded)" if r["node_rate"] == r["node_rate"]
+             else ""), flush=True)
 
 
 def main() -> int:
