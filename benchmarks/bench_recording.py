@@ -10,8 +10,11 @@ this process:
 * ``flush`` of the resulting big chunk (``2 * ticks`` ms of messages) and of a 0.5 s
   chunk (what the default ``flush_interval_s = 0.5`` writes at 1 kHz), in ms.
 
-The file is read back and its message count checked, so a broken writer cannot report
-a fast figure. Prints one line per figure.
+Each run is made twice: with the writer's fast message path
+(:mod:`xbridge_ros.recording.fast_mcap`) and, as the baseline in the same process, with
+mcap's own ``Writer.add_message``; the ratios are printed. The file is read back and its
+message count checked, so a broken writer cannot report a fast figure. Prints one line
+per figure.
 
 Usage: ``source scripts/env.sh; python benchmarks/bench_recording.py [--ticks 4000]
 [--repeat 3]``
@@ -26,6 +29,7 @@ from pathlib import Path
 
 from xbridge_ros import recording
 from xbridge_ros.recording import BOOL, FLOAT64, FLOAT64_MULTI_ARRAY, RecordingWriter
+from xbridge_ros.recording import writer as writer_module
 
 T0_NS = 1_700_000_000_000_000_000  # an epoch-like start time, ns
 DT_NS = 1_000_000  # 1 kHz tick, ns
@@ -93,20 +97,29 @@ def main() -> None:
     ap.add_argument("--ticks", type=int, default=4000, help="ticks per write phase")
     ap.add_argument("--repeat", type=int, default=3, help="runs; the best is printed")
     args = ap.parse_args()
-    runs = []
-    for _ in range(args.repeat):
-        with tempfile.TemporaryDirectory() as tmp:
-            runs.append(run_once(Path(tmp), args.ticks))
-    best = {k: min(r[k] for r in runs) for k in runs[0]}
+    fast_adder = writer_module.message_adder
+    paths = {"fast path": fast_adder, "baseline": lambda w: w.add_message}
+    best = {}
+    for name, adder in paths.items():
+        writer_module.message_adder = adder
+        runs = []
+        for _ in range(args.repeat):
+            with tempfile.TemporaryDirectory() as tmp:
+                runs.append(run_once(Path(tmp), args.ticks))
+        best[name] = {k: min(r[k] for r in runs) for k in runs[0]}
+    writer_module.message_adder = fast_adder
     encode = min(per_call_s(lambda: recording.encode_float64(1.25)) for _ in range(3))
     big_s = 2 * args.ticks * DT_NS / 1e9
     print(f"recording cost, best of {args.repeat} ({len(TOPICS)} topics, {args.ticks} ticks "
-          "per phase):")
-    print(f"  write_many      {best['many'] * 1e6:8.2f} us/message")
-    print(f"  write           {best['single'] * 1e6:8.2f} us/message")
-    print(f"  encode_float64  {encode * 1e9:8.0f} ns/call")
-    print(f"  flush 0.5 s     {best['flush_05'] * 1e3:8.2f} ms/chunk")
-    print(f"  flush {big_s:.0f} s       {best['flush_big'] * 1e3:8.2f} ms/chunk")
+          "per phase); fast path, baseline (mcap's add_message), ratio:")
+    f, b = best["fast path"], best["baseline"]
+    for key, label, scale, unit in (("many", "write_many", 1e6, "us/message"),
+                                    ("single", "write", 1e6, "us/message"),
+                                    ("flush_05", "flush 0.5 s", 1e3, "ms/chunk"),
+                                    ("flush_big", f"flush {big_s:.0f} s", 1e3, "ms/chunk")):
+        print(f"  {label:<14} {f[key] * scale:8.2f} {b[key] * scale:8.2f} {unit}  "
+              f"ratio {f[key] / b[key]:.2f}")
+    print(f"  encode_float64 {encode * 1e9:8.0f} ns/call")
 
 
 if __name__ == "__main__":

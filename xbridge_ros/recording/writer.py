@@ -14,6 +14,7 @@ from mcap.writer import CompressionType, Writer
 
 from .cdr import ENCODERS
 from .errors import RecordingError
+from .fast_mcap import message_adder
 from .msgdefs import SUPPORTED_TYPES, TYPE_HASHES, normalize_type, schema_text
 from .qos import qos_list
 from .rosbag2_yaml import ROSBAG2_METADATA_VERSION, bag_metadata, dump_yaml
@@ -159,6 +160,7 @@ class RecordingWriter:
                 enable_crcs=True,
             )
             self._mcap.start(profile="ros2", library="xbridge_ros.recording")
+            self._add_message = message_adder(self._mcap)  # add_message's bytes, faster
             for name, data in extra.items():
                 self._mcap.add_metadata(name, data)
             for topic, msg_type in (topics or {}).items():
@@ -308,7 +310,7 @@ class RecordingWriter:
         pub = t if publish_time_ns is None else operator.index(publish_time_ns)
         data = state.encode(value)
         state.count += 1
-        self._mcap.add_message(state.channel_id, t, data, pub, state.count & 0xFFFFFFFF)
+        self._add_message(state.channel_id, t, data, pub, state.count & 0xFFFFFFFF)
         if state.first_ns < 0:
             state.first_ns = t
         state.last_ns = t
