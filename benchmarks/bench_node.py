@@ -195,7 +195,7 @@ def run(rate: float, window: float, flood: float, exe: str,
                   r"tick_jitter_us_p99=([\d.]+)", err)
     return {
         "config": f"{tick_source}/{executor}" + (" (all subscribed)" if subscribe_all else ""),
-        "rate": rate, "achieved": len([t for t in times if t >= w0 * 1e9]) / (w1 - w0),
+        "rate": rate, "achieved": len([t for t in times if w0 * 1e9 <= t <= w1 * 1e9]) / (w1 - w0),
         "jit_med": pct(jitter, 0.5), "jit_p99": pct(jitter, 0.99),
         "node_int_p99": float(m.group(2)) if m else float("nan"),
         "node_jit_p99": float(m.group(3)) if m else float("nan"),
