@@ -230,7 +230,7 @@ def test_bad_specs_give_one_line_each(tmp_path) -> None:
     csv_path.write_text("t,f_act,force\n0.001,1,5\n")
     assert "lacks column(s) cmd_length" in _err(_with(targets=[
         {"kind": "timeseries", "csv": str(csv_path)}]))
-    with pytest.raises(FitError, match="cannot read fit spec"):
+    with pytest.raises(FitError, match=r"fit spec .*missing\.yaml does not exist"):
         load_spec(tmp_path / "missing.yaml")
 
 

@@ -183,7 +183,7 @@ def test_file_errors(tmp_path):
     with pytest.raises(ProtocolSpecError, match="not valid YAML"):
         load_protocol(p)
     p.write_text("- 1\n- 2\n")
-    with pytest.raises(ProtocolSpecError, match="must be a mapping"):
+    with pytest.raises(ProtocolSpecError, match="must hold a mapping of keys to values"):
         load_protocol(p)
     with pytest.raises(ProtocolError, match="no protocol 'no_such_protocol'"):
         load_protocol("no_such_protocol")

@@ -112,16 +112,11 @@ def load_hopper_muscle(path: str | Path | None = None) -> HopperMuscle:
     ``muscle`` (``dt_s``, ``n_half_sarcomeres_in_series``, ``cross_section_area_m2``,
     ``spindle_settle_s``). Bad content raises :class:`ParameterError` (one line).
     """
-    import yaml
+    from ..core.yaml_files import load_yaml_mapping
 
     p = Path(path) if path is not None else muscle_file()
-    try:
-        data = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise ParameterError(f"cannot read hopper muscle file {p}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"hopper muscle file {p} is not valid YAML: {exc}") from None
-    if not isinstance(data, dict) or not isinstance(data.get("params"), dict) \
+    data = load_yaml_mapping(p, "hopper muscle file", ParameterError)
+    if not isinstance(data.get("params"), dict) \
             or not isinstance(data.get("muscle", {}), dict):
         raise ParameterError(f"hopper muscle file {p} needs mappings 'params' and 'muscle'")
     hs = HalfSarcomereParams.from_dict(data["params"])

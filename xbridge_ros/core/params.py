@@ -276,21 +276,14 @@ class HalfSarcomereParams:
         The mapping may sit at the top level or under a ``params`` key, and may
         name a ``preset`` to start from.
         """
-        import yaml
+        from .yaml_files import load_yaml_mapping
 
-        path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
-        except UnicodeDecodeError as exc:
-            raise ParameterError(f"parameter file {path} is not UTF-8 text: {exc}") from None
-        except yaml.YAMLError as exc:
-            raise ParameterError(f"parameter file {path} is not valid YAML: {exc}") from None
-        if isinstance(data, dict) and "params" in data:
+        data = load_yaml_mapping(path, "parameter file", ParameterError)
+        if "params" in data:
             data = data["params"]
-        if not isinstance(data, dict):
-            raise ParameterError(f"parameter file {path} must hold a mapping of parameters")
+            if not isinstance(data, dict):
+                raise ParameterError(f"parameter file {path}: params must hold a mapping of "
+                                     f"parameters")
         return cls.from_dict(data)
 
     def to_yaml(self, path: str | Path) -> None:

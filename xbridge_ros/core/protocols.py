@@ -269,20 +269,15 @@ def load_protocol(name_or_path: str | Path, quick: bool = False) -> ProtocolSpec
             holds), for tests.
 
     Raises:
-        ProtocolSpecError: unreadable file, invalid YAML or an invalid protocol;
+        ProtocolSpecError: unreadable or not UTF-8 file, invalid YAML or an invalid protocol;
             the message names the file and the offending key. The whole
             protocol is expanded once here (without keeping the arrays), so a
             spec that loads also expands.
     """
-    import yaml
+    from .yaml_files import load_yaml_mapping
 
     path = protocol_path(name_or_path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ProtocolSpecError(f"{path}: cannot read: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ProtocolSpecError(f"{path}: not valid YAML: {exc}") from None
+    data = load_yaml_mapping(path, "protocol file", ProtocolSpecError)
     return spec_from_dict(data, source=str(path), default_name=path.stem, quick=quick)
 
 

@@ -323,16 +323,8 @@ def _dt_check(where: str, data: Any, dt: float, targets: tuple[Any, ...]) -> DtC
 
 def load_spec(path: str | Path) -> FitSpec:
     """Load and validate a YAML fit spec (relative paths in it are relative to the file)."""
-    import yaml
+    from ..core.yaml_files import load_yaml_mapping
 
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise FitError(f"cannot read fit spec {path}: {exc.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        first = str(exc).splitlines()[0] if str(exc) else "syntax error"
-        raise FitError(f"fit spec {path} is not valid YAML: {first}") from None
+    data = load_yaml_mapping(path, "fit spec", FitError)
     return spec_from_dict(data, str(path), path.parent)

@@ -53,15 +53,9 @@ def spindle_params(v: Mapping[str, Any]) -> SpindleParams:
     if not path:
         return SpindleParams().replace(
             **{f: float(v["spindle_" + f]) for f in SPINDLE_GAIN_FIELDS})
-    try:
-        import yaml
-        with open(path, encoding="utf-8") as fp:
-            data = yaml.safe_load(fp)
-    except (OSError, yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise MuscleConfigError(f"spindle_params_file {path}: {exc}") from None
-    if not isinstance(data, dict):
-        raise MuscleConfigError(f"spindle_params_file {path}: not a mapping of "
-                                f"SpindleParams fields")
+    from ..core.yaml_files import load_yaml_mapping
+
+    data = load_yaml_mapping(path, "spindle_params_file", MuscleConfigError)
     try:
         return SpindleParams.from_dict(data)
     except (ParameterError, TypeError, ValueError) as exc:
