@@ -43,8 +43,9 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, ParameterError, ProtocolError, ModelInputError) as exc:
         print(f"xbridge {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except UnicodeDecodeError as exc:  # a text input file that is not UTF-8 (a safety net:
-        # the readers name the file themselves where they can)
+    except UnicodeDecodeError as exc:  # a text input file that is not UTF-8. A safety net:
+        # the YAML inputs (core.yaml_files) and protocol CSVs name the file themselves; this
+        # is still reached by e.g. a fit target's time-series CSV (fitting.targets)
         print(f"xbridge {args.command}: error: an input file is not UTF-8 text: {exc}",
               file=sys.stderr)
         return 2

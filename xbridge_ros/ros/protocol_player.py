@@ -213,8 +213,6 @@ def schedule_from_protocol(protocol: Any, variant: int = 0, *, quick: bool = Fal
         exp = expand(spec, scale=settle_scale)
     except (ProtocolError, FileNotFoundError) as exc:
         raise PlayerError(str(exc).splitlines()[0]) from None
-    except UnicodeDecodeError as exc:
-        raise PlayerError(f"protocol file {protocol} is not UTF-8 text: {exc}") from None
     if isinstance(variant, bool) or not isinstance(variant, int) \
             or not 0 <= variant < exp.n_variants:
         raise PlayerError(
