@@ -125,7 +125,7 @@ def test_protocol_schedule_rejects_bad_input(tmp_path: Path) -> None:
     assert "\n" not in str(err.value)
     with pytest.raises(PlayerError, match=r"protocol file /nonexistent.yaml does not exist"):
         schedule_from_protocol("/nonexistent.yaml")
-    with pytest.raises(PlayerError, match=r"is not a file"):
+    with pytest.raises(PlayerError, match=r"is a directory, not a file"):
         schedule_from_protocol(str(tmp_path))
     latin1 = tmp_path / "latin1.yaml"
     latin1.write_bytes(b"name: d\xe9mo\ndt_s: 0.001\n")

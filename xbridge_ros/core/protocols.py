@@ -82,6 +82,7 @@ import ast
 import itertools
 import math
 import operator
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -238,9 +239,11 @@ class ProtocolSpec:
 
 
 def protocol_path(name_or_path: str | Path) -> Path:
-    """The file of a protocol: an existing path, or NAME in ``config/protocols``."""
+    """The file of a protocol: a path (a ``.yaml``/``.yml`` name or one with a directory
+    part, returned as it is: :func:`load_protocol` says if it is missing), or NAME in
+    ``config/protocols``."""
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") and p.is_file():
+    if p.suffix in (".yaml", ".yml") or "/" in str(name_or_path) or os.sep in str(name_or_path):
         return p
     from ..resources import protocols_dir
 

@@ -200,14 +200,7 @@ def schedule_from_protocol(protocol: Any, variant: int = 0, *, quick: bool = Fal
                           f"{', '.join(PUBLISH_MODES)}")
     if not (math.isfinite(refresh_period_s) and refresh_period_s >= 0):
         raise PlayerError(f"refresh_period_s={refresh_period_s!r} must be >= 0 s")
-    if isinstance(protocol, (str, Path)):
-        given = Path(protocol)
-        if given.suffix in (".yaml", ".yml") or "/" in str(protocol):  # meant as a path
-            if not given.exists():
-                raise PlayerError(f"protocol file {given} does not exist")
-            if not given.is_file():
-                raise PlayerError(f"protocol file {given} is not a file")
-    try:
+    try:  # load_protocol names a missing, unreadable or invalid file in one line
         spec = protocol if isinstance(protocol, ProtocolSpec) else load_protocol(
             protocol, quick=quick)
         exp = expand(spec, scale=settle_scale)
