@@ -82,6 +82,7 @@ import ast
 import itertools
 import math
 import operator
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -238,9 +239,11 @@ class ProtocolSpec:
 
 
 def protocol_path(name_or_path: str | Path) -> Path:
-    """The file of a protocol: an existing path, or NAME in ``config/protocols``."""
+    """The file of a protocol: a path (a ``.yaml``/``.yml`` name or one with a directory
+    part, returned as it is: :func:`load_protocol` says if it is missing), or NAME in
+    ``config/protocols``."""
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") and p.is_file():
+    if p.suffix in (".yaml", ".yml") or "/" in str(name_or_path) or os.sep in str(name_or_path):
         return p
     from ..resources import protocols_dir
 
@@ -269,20 +272,15 @@ def load_protocol(name_or_path: str | Path, quick: bool = False) -> ProtocolSpec
             holds), for tests.
 
     Raises:
-        ProtocolSpecError: unreadable file, invalid YAML or an invalid protocol;
+        ProtocolSpecError: unreadable or not UTF-8 file, invalid YAML or an invalid protocol;
             the message names the file and the offending key. The whole
             protocol is expanded once here (without keeping the arrays), so a
             spec that loads also expands.
     """
-    import yaml
+    from .yaml_files import load_yaml_mapping
 
     path = protocol_path(name_or_path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ProtocolSpecError(f"{path}: cannot read: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ProtocolSpecError(f"{path}: not valid YAML: {exc}") from None
+    data = load_yaml_mapping(path, "protocol file", ProtocolSpecError)
     return spec_from_dict(data, source=str(path), default_name=path.stem, quick=quick)
 
 
