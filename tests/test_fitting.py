@@ -230,6 +230,13 @@ def test_bad_specs_give_one_line_each(tmp_path) -> None:
     csv_path.write_text("t,f_act,force\n0.001,1,5\n")
     assert "lacks column(s) cmd_length" in _err(_with(targets=[
         {"kind": "timeseries", "csv": str(csv_path)}]))
+    csv_path.write_bytes(b"t,f_act,cmd_length,force\n0.001,1,1160,5\xff\n")
+    assert _err(_with(targets=[{"kind": "timeseries", "csv": str(csv_path)}])) \
+        .endswith("nan.csv is not UTF-8 text")
+    from xbridge_ros.fitting.targets import read_timeseries_csv
+    csv_path.write_bytes(b"\xef\xbb\xbft,f_act,cmd_length,force\n0.001,1,1160,5\n")
+    assert list(read_timeseries_csv(csv_path, "target")) == ["t", "f_act", "cmd_length",
+                                                             "force"]  # a BOM is accepted
     with pytest.raises(FitError, match=r"fit spec .*missing\.yaml does not exist"):
         load_spec(tmp_path / "missing.yaml")
 

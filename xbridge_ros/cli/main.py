@@ -44,8 +44,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"xbridge {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except UnicodeDecodeError as exc:  # a text input file that is not UTF-8. A safety net:
-        # the YAML inputs (core.yaml_files) and protocol CSVs name the file themselves; this
-        # is still reached by e.g. a fit target's time-series CSV (fitting.targets)
+        # the YAML inputs (core.yaml_files), protocol CSVs and fit targets' time-series CSVs
+        # name the file themselves; an input read elsewhere still gets one line here
         print(f"xbridge {args.command}: error: an input file is not UTF-8 text: {exc}",
               file=sys.stderr)
         return 2

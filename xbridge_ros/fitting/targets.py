@@ -367,11 +367,13 @@ def _parse_curve(where: str, kind: str, name: str, weight: float, d: dict) -> Ta
 def read_timeseries_csv(path: Path, where: str) -> dict[str, np.ndarray]:
     """Columns of a time-series CSV (``#`` lines are comments); checked for NaN."""
     try:
-        with open(path, newline="") as h:
+        with open(path, newline="", encoding="utf-8-sig") as h:
             rows = [r for r in csv.reader(line for line in h if not line.startswith("#"))
                     if r and any(c.strip() for c in r)]
     except OSError as exc:
         raise FitError(f"{where}: cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise FitError(f"{where}: {path} is not UTF-8 text") from None
     if not rows:
         raise FitError(f"{where}: {path} is empty")
     header = [c.strip() for c in rows[0]]
