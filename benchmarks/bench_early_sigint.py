@@ -9,6 +9,12 @@ returned (the executable's ``execve`` has happened then), and sorts the outcome:
 * ``clean``: exit 0 and no traceback (the stop handlers ran: one line or nothing);
 * ``other``: any other exit code, or still running after ``--timeout`` s (killed).
 
+Children get this environment; a Python process of it has been through the ROS wheels'
+bootstrap (``ros_wheels_bootstrapper.pth`` re-executes the interpreter once with
+``LD_LIBRARY_PATH`` set), so the executables start as under ``ros2 run`` or a launch
+file: one interpreter. ``--reexec`` drops the bootstrap's guard variable: started as from
+a shell, the interpreter runs its start-up twice.
+
 Prints one row per delay: the count of each outcome out of ``--tries``. The machine may
 be shared: the start-up's phases stretch with its load, so compare columns of one run.
 
@@ -69,18 +75,27 @@ def main() -> None:
     ap.add_argument("--delays", default="0:100:5", help="start:stop:step in ms (inclusive)")
     ap.add_argument("--timeout", type=float, default=20.0)
     ap.add_argument("--show", action="store_true", help="print the first traceback seen")
+    ap.add_argument("--reexec", action="store_true",
+                    help="as started from a shell: without the ROS wheels' bootstrap guard "
+                         "(_ROS_WHEELS_BOOTSTRAP_COMPLETE), so the interpreter re-executes "
+                         "itself once")
     opts = ap.parse_args()
+    # Children start with this process's SIGINT disposition: an ignored SIGINT (a script
+    # started with `&` from a non-interactive shell) would be ignored by them too.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     start, stop, step = (int(x) for x in opts.delays.split(":"))
     delays = list(range(start, stop + 1, step))
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", "199")
+    if opts.reexec:
+        env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
     for name in opts.exe:
         argv = [resolve(name)]
         if Path(name).name == "protocol_player":
             argv += ["--ros-args", "-p", "protocol:=demo"]
-        print(f"\n{argv[0]}: outcome counts out of {opts.tries} per delay "
-              "(ms after Popen returned)")
+        print(f"\n{argv[0]}{' (re-exec)' if opts.reexec else ''}: outcome counts out of "
+              f"{opts.tries} per delay (ms after Popen returned)")
         print(f"{'delay':>6} " + " ".join(f"{o:>9}" for o in OUTCOMES))
         shown = not opts.show
         for d in delays:
