@@ -75,11 +75,12 @@ setup(
     zip_safe=True,
     entry_points={
         "console_scripts": [
-            # stop handlers before the node module (and rclpy) are imported: node_process
-            "muscle_node = xbridge_ros.ros.node_process:muscle_node_main",
-            "protocol_player = xbridge_ros.ros.node_process:protocol_player_main",
+            # the stop handlers first, before the node module (and rclpy) is imported:
+            # xbridge_ros.ros.entry_points
+            "muscle_node = xbridge_ros.ros.entry_points:muscle_node",
+            "protocol_player = xbridge_ros.ros.entry_points:protocol_player",
             "xbridge = xbridge_ros.cli.main:main",
-            "body_node = xbridge_ros.ros.body_node:main",
+            "body_node = xbridge_ros.ros.entry_points:body_node",
         ],
     },
 )

@@ -12,11 +12,12 @@ Exit codes: 0 for a clean exit or a stop signal,
 
 rclpy is imported inside :func:`run_node`, so importing this module needs no ROS.
 
-Start-up: the console scripts enter through :func:`muscle_node_main` /
-:func:`protocol_player_main`, which install the stop handlers *before* importing the node
-module (rclpy's import alone takes ~0.5 s), so a SIGINT in the first moments ends the
-process with one line instead of a KeyboardInterrupt traceback (or an ImportError from
-an interrupted C-extension import). :func:`run_node` installs them again before its own
+Start-up: the console scripts enter through :mod:`xbridge_ros.ros.entry_points`, whose
+functions install the stop handlers as their first statement, before this module, the
+node module and rclpy are imported (rclpy's import alone takes ~0.5 s), so a SIGINT in
+the first moments ends the process with one line instead of a KeyboardInterrupt
+traceback (or an ImportError from an interrupted C-extension import); :func:`launch`
+then imports the node module. :func:`run_node` installs its own handlers before its
 rclpy import and keeps a stop that arrived earlier. Bad values of rclpy's own parameters
 (``-p use_sim_time:=maybe``, rclpy raises while constructing the node) are one line and
 exit 2 like the nodes' own start-up errors.
@@ -34,47 +35,37 @@ import threading
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
+from . import entry_points
+
 T = TypeVar("T")
-
-#: Set by a SIGINT/SIGTERM that arrives before :func:`run_node` installed its handlers
-#: (while the node module and rclpy are imported); run_node then stops at once.
-_EARLY_STOP = threading.Event()
-
-
-def _early_signal(signum: int, frame: Any) -> None:
-    if _EARLY_STOP.is_set():  # a second signal while importing: exit at once, quietly
-        _exit_now(0)
-    _EARLY_STOP.set()
 
 
 def install_early_stop_handlers() -> bool:
-    """Make SIGINT/SIGTERM set the early-stop flag (main thread only; False elsewhere)."""
-    if threading.current_thread() is not threading.main_thread():
-        return False
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _early_signal)
-    return True
+    """Make SIGINT/SIGTERM set the early-stop flag, ``entry_points.stop_requested``
+    (main thread only; False elsewhere); a second signal exits at once, status 0."""
+    return entry_points.install_stop_handlers()
 
 
 def launch(module: str, label: str) -> int:
-    """Console-script entry: stop handlers first, then import ``module`` (slow: rclpy)
-    and return its ``main()``; a signal during the import ends with one line, exit 0."""
+    """Import ``module`` (slow: rclpy) and return its ``main()``, with the early stop
+    handlers installed (the entry functions of :mod:`.entry_points` installed them
+    already); a signal before ``main()`` installs its own ends with one line, exit 0."""
     install_early_stop_handlers()
-    mod = importlib.import_module(module)
-    if _EARLY_STOP.is_set():
+    mod = None if entry_points.stop_requested else importlib.import_module(module)
+    if mod is None or entry_points.stop_requested:
         print(f"[{label}] stopped during start-up", file=sys.stderr)
         return 0
     return int(mod.main() or 0)
 
 
 def muscle_node_main() -> int:
-    """Entry point of the ``muscle_node`` executable (see :func:`launch`)."""
-    return launch("xbridge_ros.ros.muscle_node", "muscle_node")
+    """``muscle_node`` as console scripts generated before :mod:`.entry_points` enter it."""
+    return entry_points.muscle_node()
 
 
 def protocol_player_main() -> int:
-    """Entry point of the ``protocol_player`` executable (see :func:`launch`)."""
-    return launch("xbridge_ros.ros.protocol_player", "protocol_player")
+    """``protocol_player`` as console scripts generated before :mod:`.entry_points`."""
+    return entry_points.protocol_player()
 
 
 def _rclpy_parameter_errors() -> tuple[type[BaseException], ...]:
@@ -114,8 +105,6 @@ def run_node(label: str, factory: Callable[[], T],
             first one just ends the spin loop at once.
     """
     stop = threading.Event()
-    if _EARLY_STOP.is_set():
-        stop.set()
 
     def on_signal(signum: int, frame: Any) -> None:
         if stop.is_set():
@@ -126,6 +115,8 @@ def run_node(label: str, factory: Callable[[], T],
     # before the rclpy import (~0.5 s): a signal meanwhile only sets the flag
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
+    if entry_points.stop_requested:  # (checked after the swap: none falls in between)
+        stop.set()
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
@@ -283,9 +274,4 @@ def _one_line(exc: BaseException) -> str:
 
 def _exit_now(status: int) -> None:
     """Flush stdout/stderr and end the process at once with ``status``."""
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except Exception:  # a closed pipe: nothing more to say
-            pass
-    os._exit(status)
+    entry_points.exit_now(status)

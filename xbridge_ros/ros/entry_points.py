@@ -1,0 +1,78 @@
+"""The node executables' console-script entry points: stop handlers before anything else.
+
+``muscle_node``, ``protocol_player`` and ``body_node`` enter here. A Ctrl-C in the first
+moments of a process must end it with one line, not a KeyboardInterrupt traceback, so
+each entry function's first statement makes SIGINT/SIGTERM set a stop flag; only then
+is :mod:`xbridge_ros.ros.node_process` imported, which imports the node module (rclpy's
+import alone takes ~0.5 s) and checks the flag (:func:`~xbridge_ros.ros.node_process.launch`).
+
+What runs before the handlers is kept to the console script's own lines and the imports
+of ``xbridge_ros``, ``xbridge_ros.ros`` and this module: nothing here is imported at
+module level but the interpreter's C module ``_signal`` (loaded by the interpreter's
+start-up already; the ``signal`` wrapper would add its enums, ~0.7 ms), and this module
+imports no other project module at load time. The interpreter's own start-up before the
+script (site and the environment's ``.pth`` files) is outside a package's reach.
+
+A second signal before the node's own handlers are installed exits at once (status 0).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+try:
+    import _signal as _sig  # CPython's C module behind ``signal``, already imported
+except ImportError:  # pragma: no cover - another interpreter
+    import signal as _sig
+
+#: True once a SIGINT/SIGTERM arrived before the node's own handlers were installed.
+stop_requested = False
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    global stop_requested
+    if stop_requested:  # a second signal while starting up: exit at once, quietly
+        exit_now(0)
+    stop_requested = True
+
+
+def install_stop_handlers() -> bool:
+    """Make SIGINT/SIGTERM set :data:`stop_requested` (main thread only; False elsewhere)."""
+    try:
+        _sig.signal(_sig.SIGINT, _on_signal)
+        _sig.signal(_sig.SIGTERM, _on_signal)
+    except ValueError:  # not the main thread (of the main interpreter)
+        return False
+    return True
+
+
+def exit_now(status: int) -> None:
+    """Flush stdout/stderr and end the process at once with ``status``."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # a closed pipe: nothing more to say
+            pass
+    os._exit(status)
+
+
+def muscle_node() -> int:
+    """Entry point of the ``muscle_node`` executable."""
+    install_stop_handlers()
+    from .node_process import launch
+    return launch("xbridge_ros.ros.muscle_node", "muscle_node")
+
+
+def protocol_player() -> int:
+    """Entry point of the ``protocol_player`` executable."""
+    install_stop_handlers()
+    from .node_process import launch
+    return launch("xbridge_ros.ros.protocol_player", "protocol_player")
+
+
+def body_node() -> int:
+    """Entry point of the ``body_node`` executable."""
+    install_stop_handlers()
+    from .node_process import launch
+    return launch("xbridge_ros.ros.body_node", "body_node")
