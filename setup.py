@@ -3,8 +3,46 @@
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.develop import develop
+from setuptools.command.install_scripts import install_scripts
 
 package_name = "xbridge_ros"
+
+#: The body of a console script that setuptools writes itself (``setup.py install`` and
+#: ``develop``: what colcon runs, so the executables ``ros2 run`` starts). setuptools'
+#: own template first imports importlib.metadata and looks the entry point up in the
+#: distribution's metadata (~23 ms, during which a SIGINT is a KeyboardInterrupt
+#: traceback); this one imports the entry function directly, as the scripts pip
+#: generates do, so the executables' stop handlers come first (xbridge_ros.ros.entry_points).
+DIRECT_SCRIPT = """\
+import sys
+from {module} import {name}
+if __name__ == "__main__":
+    sys.exit({name}())
+"""
+
+
+def direct_entry_scripts(command):
+    """``command`` (install_scripts or develop) writing :data:`DIRECT_SCRIPT` for this
+    package's console scripts; the interpreter line is setuptools' own. Anything else
+    (another writer's script name, a binary launcher) is written as setuptools made it."""
+
+    class DirectEntryScripts(command):
+        def write_script(self, script_name, contents, mode="t", *args):
+            spec = dict(
+                (part.strip() for part in entry.split("=", 1))
+                for entry in (self.distribution.entry_points or {}).get("console_scripts", [])
+            ).get(script_name)
+            header, _, _ = contents.partition("\n")
+            if spec is not None and "b" not in mode and header.startswith("#!"):
+                module, _, name = spec.partition(":")
+                if name.isidentifier():
+                    contents = header + "\n" + DIRECT_SCRIPT.format(module=module, name=name)
+            return super().write_script(script_name, contents, mode, *args)
+
+    DirectEntryScripts.__name__ = command.__name__
+    return DirectEntryScripts
+
 
 setup(
     name=package_name,
@@ -73,6 +111,8 @@ setup(
         ],
     },
     zip_safe=True,
+    cmdclass={"install_scripts": direct_entry_scripts(install_scripts),
+              "develop": direct_entry_scripts(develop)},
     entry_points={
         "console_scripts": [
             # the stop handlers first, before the node module (and rclpy) is imported:
