@@ -20,9 +20,11 @@ import importlib
 import itertools
 import os
 import shutil
+import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
@@ -207,6 +209,80 @@ def installed_executable(name: str) -> str:
     if not Path(path).exists():
         ros_missing(f"{name} is not installed (run scripts/setup.sh)")
     return path
+
+
+def setup_console_scripts() -> dict[str, str]:
+    """The console scripts setup.py declares: name -> ``module:function``."""
+    import ast
+
+    tree = ast.parse((Path(__file__).resolve().parents[1] / "setup.py").read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for key, value in zip(node.keys, node.values):
+                if isinstance(key, ast.Constant) and key.value == "console_scripts":
+                    entries = ast.literal_eval(value)
+                    return dict((part.strip() for part in e.split("=", 1)) for e in entries)
+    raise AssertionError("setup.py declares no console_scripts")
+
+
+def console_script(name: str, directory: Path) -> Path:
+    """Write the console script ``name`` as pip generates it from setup.py's entry point
+    (this interpreter's ``#!`` line, import the entry function, call it) into
+    ``directory``: the executable as this checkout defines it, also where ``.venv/bin``
+    holds one generated from an older setup.py."""
+    module, _, func = setup_console_scripts()[name].partition(":")
+    path = directory / name
+    path.write_text(f"#!{sys.executable}\n"
+                    "import sys\n"
+                    f"from {module} import {func}\n"
+                    "if __name__ == '__main__':\n"
+                    "    sys.argv[0] = sys.argv[0].removesuffix('.exe')\n"
+                    f"    sys.exit({func}())\n")
+    path.chmod(0o755)
+    return path
+
+
+#: ``python -c SIGINT_AT_IMPORT SCRIPT TRIGGER LOG [ARGS...]`` runs the console script
+#: SCRIPT as its own interpreter would (as ``__main__``, its directory first on sys.path)
+#: and sends itself SIGINT when the script first imports the module TRIGGER (the
+#: interpreter's "import" audit event, raised before the module is loaded). LOG gets
+#: one line per module imported after the script started while SIGINT still had
+#: Python's default handler (a SIGINT then is a KeyboardInterrupt traceback).
+SIGINT_AT_IMPORT = """
+import os, signal, sys
+script, trigger, log = sys.argv[1:4]
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as a fresh interpreter's
+out = open(log, "w")
+state = {"started": False, "sent": False}
+def hook(event, args):
+    if event != "import" or not state["started"]:
+        return
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        out.write(args[0] + "\\n")
+        out.flush()
+    if args[0] == trigger and not state["sent"]:
+        state["sent"] = True
+        os.kill(os.getpid(), signal.SIGINT)
+sys.addaudithook(hook)
+sys.argv = [script, *sys.argv[4:]]
+sys.path[0] = os.path.dirname(os.path.abspath(script))
+with open(script) as f:
+    code = compile(f.read(), script, "exec")
+state["started"] = True
+exec(code, {"__name__": "__main__", "__file__": script, "__builtins__": __builtins__})
+"""
+
+
+def sigint_at_import(script: str | Path, trigger: str, log: Path, *, args: Sequence[str] = (),
+                     env: dict[str, str] | None = None,
+                     timeout: float = 60.0) -> tuple[subprocess.CompletedProcess, list[str]]:
+    """Run ``script`` with :data:`SIGINT_AT_IMPORT`: SIGINT when it first imports
+    ``trigger``. Returns the finished process (stdout and stderr together, text) and the
+    modules it imported while a SIGINT would still have been a KeyboardInterrupt."""
+    proc = subprocess.run([sys.executable, "-c", SIGINT_AT_IMPORT, str(script), trigger,
+                           str(log), *args], stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, env=env, timeout=timeout)
+    return proc, log.read_text().split()
 
 
 class SimTimeProbe:

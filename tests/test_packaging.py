@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import import_ros
+from conftest import import_ros, setup_console_scripts, sigint_at_import
 
 ROOT = Path(__file__).resolve().parents[1]
 EXECUTABLES = ("muscle_node", "protocol_player", "xbridge")
@@ -212,3 +212,24 @@ def test_installed_muscle_node_runs_and_publishes(colcon_ws, ros_domain):
                 node.kill()
         rclpy.shutdown(context=ctx)
     assert node.returncode == 0
+
+
+def test_installed_console_scripts_import_their_entry_function_first(colcon_ws, tmp_path):
+    """The executables colcon installs (setuptools writes them: ``setup.py install``)
+    import their entry function directly, as pip's scripts do, not importlib.metadata
+    first (setuptools' own template: ~23 ms before the stop handlers); the installed
+    muscle_node has its stop handlers before anything but its entry module is imported."""
+    entries = setup_console_scripts()
+    for exe, target in entries.items():
+        module, _, func = target.partition(":")
+        lines = ros2_run_path(colcon_ws, exe).read_text().splitlines()
+        assert lines[0].startswith("#!") and "python" in lines[0], lines
+        assert lines[1:3] == ["import sys", f"from {module} import {func}"], lines
+        assert not any("importlib" in ln or "pkg_resources" in ln for ln in lines), lines
+    r, unguarded = sigint_at_import(ros2_run_path(colcon_ws, "muscle_node"),
+                                    "xbridge_ros.ros.node_process", tmp_path / "unguarded.txt",
+                                    env=sourced_env(colcon_ws))
+    assert set(unguarded) <= {"xbridge_ros", "xbridge_ros.ros", "xbridge_ros.ros.entry_points"}, \
+        unguarded
+    assert r.returncode == 0 and r.stdout.strip() == "[muscle_node] stopped during start-up", \
+        r.stdout
