@@ -4,10 +4,13 @@ Starts each executable (``muscle_node``, ``protocol_player``, ``body_node`` from
 environment's ``bin``, or the paths given), sends SIGINT ``d`` ms after ``Popen``
 returned (the executable's ``execve`` has happened then), and sorts the outcome:
 
-* ``traceback``: stderr shows a Python traceback (``Traceback``/``KeyboardInterrupt``);
+* ``traceback``: stderr shows a Python traceback (``Traceback``);
 * ``killed``: ended by the signal itself (the interpreter had no handler yet; silent);
 * ``clean``: exit 0 and no traceback (the stop handlers ran: one line or nothing);
-* ``other``: any other exit code, or still running after ``--timeout`` s (killed).
+* ``lost``: still running after ``--timeout`` s, or the interpreter printed and dropped
+  the KeyboardInterrupt ("Exception ignored in ...", raised in a callback); killed;
+* ``other``: any other exit code (e.g. 1 with a bare ``KeyboardInterrupt`` line: raised
+  between ``site`` and the script's first line, no Python frame).
 
 Children get this environment; a Python process of it has been through the ROS wheels'
 bootstrap (``ros_wheels_bootstrapper.pth`` re-executes the interpreter once with
@@ -33,7 +36,7 @@ import sys
 import time
 from pathlib import Path
 
-OUTCOMES = ("traceback", "killed", "clean", "other")
+OUTCOMES = ("traceback", "killed", "clean", "lost", "other")
 
 
 def resolve(name: str) -> str:
@@ -52,13 +55,17 @@ def one_try(argv: list[str], delay_s: float, timeout_s: float,
     while (left := t0 + delay_s - time.monotonic()) > 0:
         time.sleep(left)
     p.send_signal(signal.SIGINT)
-    try:
-        _, err = p.communicate(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        _, err = p.communicate()
-        return "other", err
-    if "Traceback" in err or "KeyboardInterrupt" in err:
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            err = p.communicate(timeout=0.2)[1]
+            break
+        except subprocess.TimeoutExpired as exc:
+            partial = exc.stderr.decode(errors="replace") if exc.stderr else ""
+            if "Exception ignored in" in partial or time.monotonic() > end:
+                p.kill()
+                return "lost", p.communicate()[1]
+    if "Traceback" in err:
         return "traceback", err
     if p.returncode == -signal.SIGINT:
         return "killed", err
@@ -73,7 +80,7 @@ def main() -> None:
                     default=["muscle_node", "protocol_player", "body_node"])
     ap.add_argument("--tries", type=int, default=20)
     ap.add_argument("--delays", default="0:100:5", help="start:stop:step in ms (inclusive)")
-    ap.add_argument("--timeout", type=float, default=20.0)
+    ap.add_argument("--timeout", type=float, default=10.0)
     ap.add_argument("--show", action="store_true", help="print the first traceback seen")
     ap.add_argument("--reexec", action="store_true",
                     help="as started from a shell: without the ROS wheels' bootstrap guard "
@@ -103,7 +110,7 @@ def main() -> None:
             for _ in range(opts.tries):
                 outcome, err = one_try(argv, d / 1000.0, opts.timeout, env)
                 counts[outcome] += 1
-                if outcome in ("traceback", "other") and not shown:
+                if outcome in ("traceback", "lost", "other") and not shown:
                     print(err.rstrip()[-3000:])
                     shown = True
             print(f"{d:>6} " + " ".join(f"{counts[o]:>9}" for o in OUTCOMES), flush=True)

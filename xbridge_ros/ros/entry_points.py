@@ -7,17 +7,17 @@ is :mod:`xbridge_ros.ros.node_process` imported, which imports the node module (
 import alone takes ~0.5 s) and checks the flag (:func:`~xbridge_ros.ros.node_process.launch`).
 
 What runs before the handlers is kept to the console script's own lines and the imports
-of ``xbridge_ros``, ``xbridge_ros.ros`` and this module: nothing here is imported at
-module level but the interpreter's C module ``_signal`` (loaded by the interpreter's
-start-up already; the ``signal`` wrapper would add its enums, ~0.7 ms), and this module
-imports no other project module at load time. The interpreter's own start-up before the
-script (site and the environment's ``.pth`` files) is outside a package's reach.
+of ``xbridge_ros``, ``xbridge_ros.ros`` and this module (well under a millisecond):
+nothing is imported here at module level but ``os``, ``sys`` and the interpreter's C
+module ``_signal`` (all loaded by the interpreter's start-up already; the ``signal``
+wrapper would add its enums, ~0.7 ms), and no other project module. The interpreter's
+own start-up before the script (``site`` and the environment's ``.pth`` files, ~20 ms
+here) is outside a package's reach (docs/muscle_node.md, "Shutdown and hooks").
 
 A second signal before the node's own handlers are installed exits at once (status 0).
 """
 
-from __future__ import annotations
-
+# (no ``from __future__ import annotations``: it is an import at run time too)
 import os
 import sys
 
