@@ -10,7 +10,7 @@ returned (the executable's ``execve`` has happened then), and sorts the outcome:
 * ``lost``: still running after ``--timeout`` s, or the interpreter printed and dropped
   the KeyboardInterrupt ("Exception ignored in ...", raised in a callback); killed;
 * ``other``: any other exit code (e.g. 1 with a bare ``KeyboardInterrupt`` line: raised
-  between ``site`` and the script's first line, no Python frame).
+  where the interpreter's start-up had no Python frame to show).
 
 Children get this environment; a Python process of it has been through the ROS wheels'
 bootstrap (``ros_wheels_bootstrapper.pth`` re-executes the interpreter once with
