@@ -99,10 +99,14 @@ def _beyond_the_entry_module(err: str, script: str) -> list[str]:
 
 
 def _dropped_by_the_interpreter(err: str) -> bool:
-    """The interpreter's default handler raised KeyboardInterrupt inside a callback
-    (importlib's module-lock weakref callback during the start-up's imports) and printed
-    and dropped it: the process runs on, the SIGINT is lost before any handler of ours."""
-    return "Exception ignored in" in err and "KeyboardInterrupt" in err
+    """The interpreter's default handler raised KeyboardInterrupt where its own start-up
+    prints and drops exceptions: in a callback (importlib's module-lock weakref callback
+    during the start-up's imports: "Exception ignored in"), or while it checks whether the
+    script's path is an import path entry (zipimport: "Failed checking if argv[0] is an
+    import path entry"). The process runs on; the SIGINT is lost before any code of ours."""
+    return "KeyboardInterrupt" in err and (
+        "Exception ignored in" in err
+        or "Failed checking if argv[0] is an import path entry" in err)
 
 
 def _communicate(p: subprocess.Popen, timeout: float) -> tuple[str, bool]:
