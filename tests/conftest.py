@@ -285,6 +285,38 @@ def sigint_at_import(script: str | Path, trigger: str, log: Path, *, args: Seque
     return proc, log.read_text().split()
 
 
+def _importing_rclpy(pid: int) -> bool:
+    """True once the process has started loading rclpy's C libraries (librcl is mapped):
+    the interpreter is up and the node's (slow, ~0.5 s) imports are under way."""
+    try:
+        with open(f"/proc/{pid}/maps") as f:
+            return any("librcl.so" in ln for ln in f)
+    except OSError:
+        return False
+
+
+def sigint_while_importing_rclpy(args: Sequence[str], delay_s: float) -> tuple[int, str]:
+    """Start ``args``, send SIGINT ``delay_s`` s after it has begun importing rclpy, and
+    return its exit code and output (stdout and stderr together)."""
+    import signal
+
+    p = subprocess.Popen(list(args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True)
+    try:
+        end = time.monotonic() + 20
+        while not _importing_rclpy(p.pid):
+            assert time.monotonic() < end and p.poll() is None
+            time.sleep(0.001)
+        time.sleep(delay_s)
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    return p.returncode, out
+
+
 class SimTimeProbe:
     """Test node for a sim-time muscle_node: command publishers, /clock, ``~/record``, outputs.
 

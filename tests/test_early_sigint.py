@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import console_script, sigint_at_import
+from conftest import console_script, sigint_at_import, sigint_while_importing_rclpy
 
 #: All a node executable imports, after its console script started, before its stop
 #: handlers are installed.
@@ -152,14 +152,6 @@ def test_sigint_in_the_first_60_ms_is_no_traceback_of_the_package_and_never_lost
     assert 0 in outcomes, "no SIGINT arrived after the handlers: the test proves nothing"
 
 
-def _importing_rclpy(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/maps") as f:
-            return any("librcl.so" in ln for ln in f)
-    except OSError:
-        return False
-
-
 @pytest.mark.ros
 @pytest.mark.parametrize("delay_s", [0.0, 0.1])
 def test_body_node_sigint_while_importing_rclpy_is_a_clean_exit(
@@ -167,19 +159,7 @@ def test_body_node_sigint_while_importing_rclpy_is_a_clean_exit(
     """body_node, SIGINT once librcl is mapped (rclpy is being imported): exit 0 without
     a traceback (before: the KeyboardInterrupt traceback; body_node entered its node
     module, which imports NumPy and MuJoCo, and rclpy before any handler)."""
-    p = subprocess.Popen([str(console_script("body_node", tmp_path))],
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        end = time.monotonic() + 20
-        while not _importing_rclpy(p.pid):
-            assert time.monotonic() < end and p.poll() is None
-            time.sleep(0.001)
-        time.sleep(delay_s)
-        p.send_signal(signal.SIGINT)
-        out, _ = p.communicate(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate()
-    assert p.returncode == 0, out
+    returncode, out = sigint_while_importing_rclpy(
+        [str(console_script("body_node", tmp_path))], delay_s)
+    assert returncode == 0, out
     assert "Traceback" not in out and "KeyboardInterrupt" not in out, out

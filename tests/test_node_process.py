@@ -97,16 +97,6 @@ def test_a_stuck_shutdown_dumps_the_stacks_and_exits_1(ros_domain, script) -> No
     assert took < 25
 
 
-def _importing_rclpy(pid: int) -> bool:
-    """True once the process has started loading rclpy's C libraries (librcl is mapped):
-    the interpreter is up and the node's (slow, ~0.5 s) imports are under way."""
-    try:
-        with open(f"/proc/{pid}/maps") as f:
-            return any("librcl.so" in ln for ln in f)
-    except OSError:
-        return False
-
-
 @pytest.mark.ros
 @pytest.mark.parametrize("exe,delay_s", [("muscle_node", 0.0), ("muscle_node", 0.1),
                                          ("protocol_player", 0.0)])
@@ -115,26 +105,12 @@ def test_sigint_while_starting_up_is_one_line_not_a_traceback(ros_domain, exe,
     """SIGINT while rclpy is still being imported (the first ~0.5 s): exit 0 with one line
     (before: a KeyboardInterrupt traceback, or an ImportError from the interrupted rclpy C
     extension, exit 1)."""
-    import subprocess
-
-    from conftest import installed_executable
+    from conftest import installed_executable, sigint_while_importing_rclpy
 
     args = [installed_executable(exe), "--ros-args", "-p", "protocol:=demo"] \
         if exe == "protocol_player" else [installed_executable(exe)]
-    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        end = time.monotonic() + 20
-        while not _importing_rclpy(p.pid):
-            assert time.monotonic() < end and p.poll() is None
-            time.sleep(0.001)
-        time.sleep(delay_s)
-        p.send_signal(signal.SIGINT)
-        out, _ = p.communicate(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate()
-    assert p.returncode == 0, out
+    returncode, out = sigint_while_importing_rclpy(args, delay_s)
+    assert returncode == 0, out
     assert "Traceback" not in out and "KeyboardInterrupt" not in out, out
 
 
