@@ -40,17 +40,11 @@ from . import entry_points
 T = TypeVar("T")
 
 
-def install_early_stop_handlers() -> bool:
-    """Make SIGINT/SIGTERM set the early-stop flag, ``entry_points.stop_requested``
-    (main thread only; False elsewhere); a second signal exits at once, status 0."""
-    return entry_points.install_stop_handlers()
-
-
 def launch(module: str, label: str) -> int:
     """Import ``module`` (slow: rclpy) and return its ``main()``, with the early stop
     handlers installed (the entry functions of :mod:`.entry_points` installed them
     already); a signal before ``main()`` installs its own ends with one line, exit 0."""
-    install_early_stop_handlers()
+    entry_points.install_stop_handlers()
     mod = None if entry_points.stop_requested else importlib.import_module(module)
     if mod is None or entry_points.stop_requested:
         print(f"[{label}] stopped during start-up", file=sys.stderr)
@@ -138,7 +132,7 @@ def run_node(label: str, factory: Callable[[], T],
         # Exit without tearing DDS down: destroying publishers while discovery runs can
         # deadlock inside Fast DDS (seen with ten processes starting on one domain), and
         # there is nothing to flush.
-        _exit_now(2)
+        entry_points.exit_now(2)
     except KeyboardInterrupt:  # a second SIGINT/SIGTERM while still starting up
         if stopped_during_startup is not None:
             print(f"[{label}] {stopped_during_startup}", file=sys.stderr)
@@ -258,7 +252,7 @@ def _stuck_exit(label: str, exit_done: threading.Event) -> None:
     if not exit_done.is_set():
         print(f"[{label}] error: shutdown stuck for {TEARDOWN_TIMEOUT_S:g} s before its "
               "recordings and summary were done; exiting", file=sys.stderr)
-    _exit_now(0 if exit_done.is_set() else 1)
+    entry_points.exit_now(0 if exit_done.is_set() else 1)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -271,7 +265,3 @@ def _one_line(exc: BaseException) -> str:
             if "BOOL" in text else f"bad parameter: {text}"
     return text
 
-
-def _exit_now(status: int) -> None:
-    """Flush stdout/stderr and end the process at once with ``status``."""
-    entry_points.exit_now(status)
