@@ -62,7 +62,13 @@ PARAMS: dict[str, tuple[Any, str]] = {
     "record_path": ("", "MCAP file (*.mcap) or rosbag2 directory of the whole run; '' = none"),
     "perturbation_drop_m": (0.0, "floor step down, m (0 = none)"),
     "perturbation_after_s": (0.0, "the floor drops at the first flight step after this, s"),
+    "coupling": ("clock", "how the muscle is stepped: clock (the /clock lockstep: commands, "
+                          "/clock, the muscle's stamped outputs; muscle_node under "
+                          "use_sim_time) or cosim (one cosim/request and one cosim/reply per "
+                          "step; muscle_node with step_mode:=cosim; docs/cosim.md)"),
 }
+#: Values of ``coupling``.
+COUPLINGS = ("clock", "cosim")
 for _f, _v in ReflexParams().to_dict().items():
     PARAMS[f"reflex_{_f}"] = (float(_v), f"reflex {_f} (xbridge_ros.body.reflex)")
 
@@ -74,6 +80,22 @@ ROW_TOPIC = "/hopping/loop_row"
 SIGNAL_TOPICS = {"/hopping/activation": "activation", "/hopping/mtu_length": "mtu_length_m",
                  "/hopping/force": "force_N", "/hopping/ia_rate": "ia_rate_spikes_per_s",
                  "/hopping/height": "height_m", "/hopping/contact": "contact"}
+
+
+def muscle_node_parameters_for(coupling: str, muscle: Any, loop_dt_s: float,
+                               params_file: Any) -> dict[str, Any]:
+    """The muscle_node parameters that run the hopper's muscle for ``coupling``: those of
+    :func:`xbridge_ros.body.muscles.muscle_node_parameters` (the /clock lockstep), and for
+    ``cosim`` without use_sim_time and with ``step_mode: cosim``."""
+    from ..body.muscles import muscle_node_parameters
+
+    p = muscle_node_parameters(muscle, loop_dt_s, params_file)
+    if coupling == "cosim":
+        p["use_sim_time"] = False
+        p["step_mode"] = "cosim"
+    elif coupling != "clock":
+        raise ValueError(f"coupling={coupling!r} must be one of {', '.join(COUPLINGS)}")
+    return p
 
 
 class BodyStartupError(RuntimeError):
@@ -129,6 +151,10 @@ def _make_node_class():
             self.muscle_timeout_s = float(v["muscle_timeout_s"])
             self.startup_timeout_s = float(v["startup_timeout_s"])
             self.first_step_timeout_s = float(v["first_step_timeout_s"])
+            self.coupling = str(v["coupling"])
+            if self.coupling not in COUPLINGS:
+                raise BodyStartupError(f"coupling={self.coupling!r} must be one of "
+                                       f"{', '.join(COUPLINGS)}")
             self.dt_ns = int(round(self.config.loop_dt_s * 1e9))
             self.anchor_ns = int(round(float(v["anchor_time_s"]) * 1e9 / self.dt_ns)) \
                 * self.dt_ns
@@ -148,10 +174,18 @@ def _make_node_class():
             self._states: dict[int, tuple[float, float]] = {}
             self._activity: dict[int, dict[str, float]] = {}
             self._last_stamp = {"muscle_states": None, "muscle_activity": None}
-            self._subs = [
-                self.create_subscription(JointState, "muscle_states", self._on_states, qos),
-                self.create_subscription(JointState, "muscle_activity", self._on_activity,
-                                         qos)]
+            self._subs = []
+            self.cosim = None
+            if self.coupling == "clock":
+                self._subs = [
+                    self.create_subscription(JointState, "muscle_states", self._on_states,
+                                             qos),
+                    self.create_subscription(JointState, "muscle_activity",
+                                             self._on_activity, qos)]
+            else:  # the muscle's commands and outputs go through the cosim step only
+                from .cosim import CosimClient
+
+                self.cosim = CosimClient(self)
             self._Clock, self._Float64, self._Bool = Clock, Float64, Bool
             self._JointState, self._Wrench = JointState, WrenchStamped
             self.writer = None
@@ -243,7 +277,10 @@ def _make_node_class():
         # ------------------------------------------------------------------ loop
         def _run(self) -> None:
             try:
-                self._loop()
+                if self.coupling == "cosim":
+                    self._loop_cosim()
+                else:
+                    self._loop()
             except _Stopped:
                 self.stopped_early = True
             except LoopError as exc:
@@ -338,6 +375,73 @@ def _make_node_class():
                 self._publish_outputs(*pending)
             self.wall_s = time.perf_counter() - wall0
 
+        def _loop_cosim(self) -> None:
+            """The loop on the co-simulation step (docs/cosim.md): per step one request
+            (a_k, L_k, stamped t_{k+1}) and one reply (F_k, Ia(t_{k+1}))."""
+            from .cosim import CosimError
+
+            client = self.cosim
+            if not client.wait_for_server(self.startup_timeout_s):
+                if self.stopping:
+                    raise _Stopped
+                raise LoopError(
+                    f"no muscle_node with step_mode:=cosim on the graph after "
+                    f"startup_timeout_s={self.startup_timeout_s:g} s (needs a subscriber of "
+                    f"{client.request_topic} and a publisher of its cosim/reply)")
+            loop, n = self.loop, self.config.n_steps
+            try:
+                # the start: every muscle at rest, model time = the anchor (re-sent until
+                # answered; it may include the muscle's lazy start-up work)
+                rest = client.start(self.anchor_ns, self.first_step_timeout_s)
+            except CosimError as exc:
+                if self.stopping:
+                    raise _Stopped from None
+                raise LoopError(f"the co-simulation start failed: {exc}") from None
+            names = list(rest.name)
+            try:
+                i_ia = next(i for i, nm in enumerate(names) if nm.endswith("/ia_rate"))
+                i_slack = next(i for i, nm in enumerate(names) if nm.endswith("/slack"))
+            except StopIteration:
+                raise LoopError(f"the muscle's cosim reply has no ia_rate and slack entries "
+                                f"({', '.join(names)}): is it in mode mtu with "
+                                f"spindle_enabled:=true?") from None
+            wall0 = time.perf_counter()
+            pending: tuple | None = None
+            cmd_names = ("activation", "mtu_length_cmd")
+            for k in range(n):
+                if self.stopping:
+                    if pending is not None:
+                        self._publish_outputs(*pending)
+                    raise _Stopped
+                a, L, _v = loop.commands()
+                t_ns = self.anchor_ns + (k + 1) * self.dt_ns
+                t_wait = time.perf_counter()
+                client.send(t_ns, cmd_names, (a, L))
+                if pending is not None:  # the last step's outputs, while the muscle steps
+                    t_pub = time.perf_counter()
+                    self._publish_outputs(*pending)
+                    pending = None
+                    self.publish_s += time.perf_counter() - t_pub
+                try:
+                    r = client.wait(self.muscle_timeout_s)
+                except CosimError as exc:
+                    if self.stopping:
+                        raise _Stopped from None
+                    raise LoopError(f"step {k} (t = {loop.time_s:.6f} s): {exc}") from None
+                self.step_wait_s += time.perf_counter() - t_wait
+                Lm, F = r.position[0], r.effort[0]
+                ia, slack = r.position[i_ia], r.position[i_slack] != 0.0
+                if not slack and math.isfinite(Lm) and abs(Lm - L) > 1e-9 * L:
+                    raise LoopError(f"step {k}: the muscle's MTU length {Lm!r} m is not the "
+                                    f"commanded MTU length {L!r} m")
+                t_ph = time.perf_counter()
+                loop.advance(F, ia)
+                self.physics_s += time.perf_counter() - t_ph
+                pending = (t_ns, loop.rows[-1], loop.hopper.state())
+            if pending is not None:
+                self._publish_outputs(*pending)
+            self.wall_s = time.perf_counter() - wall0
+
         def _publish_outputs(self, t_ns: int, row: tuple, st: Any) -> None:
             """Publish the body state of a step (stamped t_ns) and record its row."""
             self._publish_state(t_ns, row, st)
@@ -378,7 +482,9 @@ def _make_node_class():
             rtf = sim / self.wall_s if self.wall_s > 0 else float("nan")
             return (f"steps={n} sim_s={sim:.3f} wall_s={self.wall_s:.3f} "
                     f"real_time_factor={rtf:.3f} muscle_wait_s={self.step_wait_s:.3f} "
-                    f"physics_s={self.physics_s:.3f} outputs_publish_s={self.publish_s:.3f}")
+                    f"physics_s={self.physics_s:.3f} outputs_publish_s={self.publish_s:.3f} "
+                    f"coupling={self.coupling}"
+                    + (f" resent={self.cosim.resent}" if self.cosim is not None else ""))
 
     return BodyNode
 

@@ -190,6 +190,9 @@ class MuscleNode(Node):
         self.executor_kind = str(v["executor"])
         if self.executor_kind == "auto":
             self.executor_kind = "single_threaded" if sim else "events"
+        if v["step_mode"] not in ("tick", "cosim"):
+            raise NodeStartupError(f"parameter step_mode={v['step_mode']!r} must be one of "
+                                   f"tick, cosim")
         if v["tick_source"] not in TICK_SOURCES:
             raise NodeStartupError(f"parameter tick_source={v['tick_source']!r} must be one "
                                    f"of {', '.join(TICK_SOURCES)}")
@@ -326,6 +329,11 @@ class MuscleNode(Node):
             self._start_timer = self.create_timer(0.001, self._start_ticking)
         else:
             self._timer = self.create_timer(period_ns * 1e-9, self._on_timer_locked)
+        #: The co-simulation service (``step_mode`` cosim: no ticks; each request runs
+        #: one tick to its stamp, :mod:`xbridge_ros.ros.cosim`), else None.
+        self.cosim = None
+        if v["step_mode"] == "cosim":
+            self._setup_cosim(v)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._locked(self._apply_parameters))
 
@@ -353,6 +361,26 @@ class MuscleNode(Node):
             f"{v['params_file'] or 'preset ' + v['preset']}, L={self._initial_length} nm, "
             f"commands {', '.join(loop.command_keys)}, force in {force_unit}, "
             f"sim time {'on' if sim else 'off'}")
+
+    def _setup_cosim(self, v: dict[str, Any]) -> None:
+        """step_mode cosim: the tick thread never starts; requests drive the steps."""
+        from .cosim import CosimService
+
+        if self.use_sim_time:
+            raise NodeStartupError("step_mode cosim takes the model time from the requests' "
+                                   "stamps: run it without use_sim_time")
+        if self._start_timer is not None:
+            self.destroy_timer(self._start_timer)
+            self._start_timer = None
+        loop = self._loop
+        self.cosim = CosimService(self, loop, [m.name or self.get_name() for m in loop.muscles],
+                                  int(v["max_catchup_steps"]))
+        # command log times (recording) on the model time, as the ticks' records
+        self._now_ns = lambda: loop.scheduler.model_time_ns or 0
+
+    def forget_outputs(self) -> None:
+        """After a reset by the co-simulation start: the next velocities are 0."""
+        self._state_out.forget()
 
     # -------------------------------------------------------------- recording
     def add_recorder(self, recorder: MuscleRecorder) -> None:
@@ -566,14 +594,20 @@ class MuscleNode(Node):
         if self._last_tick_mono is not None:
             self._tick_intervals_ns.append(t_mono - self._last_tick_mono)
         self._last_tick_mono = t_mono
+        if self.run_tick(self._now_ns).steps:
+            self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
+
+    def run_tick(self, clock_ns: Any) -> Any:
+        """One tick on the clock ``clock_ns`` (under the lock): take the commands, run the
+        steps due, hand the records to the recorders, publish; the TickResult."""
         self.take_commands()
         recorders = self._recorders
-        res = self._loop.tick(self._now_ns, bool(recorders))
+        res = self._loop.tick(clock_ns, bool(recorders))
         plan = res.plan
         if plan.jumped_back or plan.skipped or res.unconverged or res.error:
             self._report(res)
         if not res.steps:
-            return
+            return res
         if recorders:
             self.flush_command_log()
             for rec in res.records:
@@ -581,7 +615,7 @@ class MuscleNode(Node):
                     r.on_tick_applied(rec)
         self._publish(res.now_ns, res.values)
         self.last_outputs = res.values
-        self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
+        return res
 
     def _report(self, res: Any) -> None:
         """Throttled warnings about a tick: clock jumps, skipped steps, solver, model."""
@@ -910,6 +944,9 @@ class MuscleNode(Node):
                 self._lock.release()
         print(f"[muscle_node] {self.get_fully_qualified_name()} {self.summary()}",
               file=sys.stderr, flush=True)
+        if self.cosim is not None:
+            print(f"[muscle_node] {self.get_fully_qualified_name()} {self.cosim.summary()}",
+                  file=sys.stderr, flush=True)
 
 
 #: Longest time the spin loop blocks without checking its stop conditions, s (steady

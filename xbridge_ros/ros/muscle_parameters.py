@@ -159,6 +159,12 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
         ' wall clock, timer under use_sim_time); thread is refused under use_sim_time',
         constraints=" | ".join(TICK_SOURCES)),
     ParameterSpec(
+        'step_mode', 'tick',
+        'what runs the model steps: tick (ticks at publish_rate_hz on the node clock) or '
+        'cosim (no ticks: each stamped request on cosim/request runs the steps up to its '
+        'stamp and is answered on cosim/reply; docs/cosim.md); cosim refuses use_sim_time',
+        constraints="tick | cosim"),
+    ParameterSpec(
         'tick_thread_priority', 0,
         'real-time scheduling of the tick thread (tick_source thread): 1..99 = SCHED_FIFO at '
         "that priority, as ros2_control's controller manager does (Linux; needs CAP_SYS_NICE "
@@ -252,7 +258,8 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
 PER_MUSCLE = tuple(n for n in MUSCLE_PARAMETERS if n not in (
     "muscles", "per_muscle_topics", "dt_s", "publish_rate_hz", "qos_depth", "qos_reliability",
     "qos_command_reliability", "timed_command_interpolation", "timed_command_max_lead_s",
-    "max_catchup_steps", "record_path", "executor", "tick_source", "tick_thread_priority"))
+    "max_catchup_steps", "record_path", "executor", "tick_source", "tick_thread_priority",
+    "step_mode"))
 
 
 def muscle_parameter_specs(name: str, node_values: dict) -> list[ParameterSpec]:
