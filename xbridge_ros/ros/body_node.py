@@ -422,8 +422,8 @@ def _make_node_class():
                     self._publish_outputs(*pending)
                     pending = None
                     self.publish_s += time.perf_counter() - t_pub
-                try:
-                    r = client.wait(self.muscle_timeout_s)
+                try:  # step 0 may include the muscle's lazy start-up work (kernel loading)
+                    r = client.wait(self.muscle_timeout_s if k > 0 else self.first_step_timeout_s)
                 except CosimError as exc:
                     if self.stopping:
                         raise _Stopped from None

@@ -45,6 +45,7 @@ from ..runtime.cosim import (
     CosimRefused,
     CosimSession,
     JointStateData,
+    JointStateDecoder,
     decode_joint_state,
 )
 from ..runtime.loop import output_column
@@ -113,6 +114,15 @@ class ReplyLayout:
         self._prev: tuple[int, np.ndarray] | None = None
         #: The bytes of the last reply (re-sent for a duplicate).
         self.last: bytes | None = None
+        # one muscle: the positions of its outputs in its values tuple (no arrays)
+        self._one = None
+        if n == 1:
+            keys = self._keys[0]
+            ix = {k: keys.index(k) for k in keys}
+            length = ((ix["fiber_length"], ix["tendon_length"], 1.0)
+                      if muscles[0].config.mode == "mtu" else (ix["hs_length"], None,
+                                                               float(self._scale[0])))
+            self._one = (length, ix["force"], [(int(d[0]), ix[k]) for k, d, _ in self._slots])
 
     def lengths(self, values: Any) -> np.ndarray:
         """The SI lengths of every muscle (fibre; MTU in mtu mode), m."""
@@ -133,6 +143,20 @@ class ReplyLayout:
             vel[:n] = 0.0
             eff[:n] = np.nan
             self._prev = None
+        elif self._one is not None:  # one muscle: plain floats
+            (i_len, i_tendon, scale), i_force, slots = self._one
+            row = values[0]
+            length = row[i_len] + row[i_tendon] if i_tendon is not None else row[i_len] * scale
+            pos[0] = length
+            prev = self._prev
+            if start or prev is None or t_ns <= prev[0]:
+                vel[0] = 0.0
+            else:
+                vel[0] = (length - prev[1]) / ((t_ns - prev[0]) * 1e-9)
+            self._prev = (t_ns, length)
+            eff[0] = row[i_force]
+            for dest, src in slots:
+                pos[dest] = row[src]
         else:
             length = self.lengths(values)
             pos[:n] = length
@@ -178,6 +202,7 @@ class CosimService:
         self._sub = node.create_subscription(JointState, REQUEST_TOPIC, self._on_request,
                                              qos, raw=True)
         self._warn = ThrottledReporter(1.0, node.get_logger().warning)
+        self._decoder = JointStateDecoder()
         #: Wall time of each handled request's work in the node (decode to publish), ns.
         self.work_ns: list[int] = []
 
@@ -185,7 +210,7 @@ class CosimService:
         t0 = time.perf_counter_ns()
         node, session = self._node, self.session
         try:
-            req = decode_joint_state(data)
+            req = self._decoder.decode(data)
         except CosimDecodeError as exc:
             session.counts["refused"] += 1
             self._warn.report(f"cosim/request: {exc}; ignored")
@@ -204,16 +229,14 @@ class CosimService:
                 self._pub.publish(last)
                 return
             if d.kind == "start":
-                node.take_commands()  # what arrived before the start is overridden by it
                 session.start(d.t_ns)
                 node.forget_outputs()
                 self._pub.publish(self.layout.encode(d.t_ns, session.rest_outputs(),
                                                      start=True))
                 return
-            node.take_commands()
             for i, topic, value in d.commands:
                 node.hold_commands(i, topic, (value,))
-            res = node.run_tick(lambda: d.t_ns)
+            res = node.run_tick(lambda: d.t_ns, take=False)
             if res.steps != d.n_steps or res.error:
                 why = res.error or f"ran {res.steps} of {d.n_steps} model steps"
                 self._pub.publish(refused_bytes(d.t_ns, why))

@@ -597,10 +597,12 @@ class MuscleNode(Node):
         if self.run_tick(self._now_ns).steps:
             self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
 
-    def run_tick(self, clock_ns: Any) -> Any:
-        """One tick on the clock ``clock_ns`` (under the lock): take the commands, run the
-        steps due, hand the records to the recorders, publish; the TickResult."""
-        self.take_commands()
+    def run_tick(self, clock_ns: Any, take: bool = True) -> Any:
+        """One tick on the clock ``clock_ns`` (under the lock): take the commands (unless
+        ``take`` is false: the co-simulation step's commands come in its request only),
+        run the steps due, hand the records to the recorders, publish; the TickResult."""
+        if take:
+            self.take_commands()
         recorders = self._recorders
         res = self._loop.tick(clock_ns, bool(recorders))
         plan = res.plan

@@ -115,6 +115,38 @@ def decode_joint_state(data: bytes) -> JointStateData:
     return JointStateData(sec * 1_000_000_000 + nsec, frame, names, p, v, f)
 
 
+class JointStateDecoder:
+    """:func:`decode_joint_state` with the layout of the last message kept: a message of
+    the same frame_id, names and array sizes (a simulator's requests, step after step) is
+    read with two unpacks (its stamp and positions) instead of a parse."""
+
+    def __init__(self) -> None:
+        self._layout: tuple | None = None  # (length, header, middle, tail, offset, fmt, msg)
+
+    def decode(self, data: bytes) -> JointStateData:
+        """The JointState in ``data`` (raises :class:`CosimDecodeError`)."""
+        lay = self._layout
+        if lay is not None and len(data) == lay[0] and data[:4] == lay[1]:
+            off, fmt, n = lay[4], lay[5], lay[6]
+            end = off + 8 * n
+            if data[12:off] == lay[2] and data[end:] == lay[3]:
+                sec, nsec = struct.unpack_from(lay[7], data, 4)
+                m = lay[8]
+                return JointStateData(sec * 1_000_000_000 + nsec, m.frame_id, m.name,
+                                      struct.unpack_from(fmt, data, off), (), ())
+        m = decode_joint_state(data)
+        self._layout = None
+        if m.position and not m.velocity and not m.effort:
+            # the positions are the last 8 n bytes before the two empty sequences' counts
+            n = len(m.position)
+            off = len(data) - 8 - 8 * n
+            e = "<" if data[1] == 1 else ">"
+            if struct.unpack_from(f"{e}{n}d", data, off) == m.position:
+                self._layout = (len(data), bytes(data[:4]), bytes(data[12:off]),
+                                bytes(data[off + 8 * n:]), off, f"{e}{n}d", n, e + "iI", m)
+        return m
+
+
 @dataclass(frozen=True)
 class Decision:
     """What a request does.
