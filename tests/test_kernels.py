@@ -15,9 +15,16 @@ Tolerance (``_check``), per output column c with scale S_c = max(1, max |golden 
   and dL_k * 0.01 nm^-1 to f_bound and f_overlap (overlap changes 0.002 per nm);
 * the slack flag and the step count exactly.
 
-The numpy backend currently reproduces the golden file bit for bit; the numba backend
-differs by about 1e-15 relative on protocols that never go slack and by up to ~1e-8 nm
-in length in long slack phases (history), inside the allowance.
+The golden file records the floats of the machine that made it (its fingerprint was not
+stored), and the last bits of a float are the processor's choice as much as the code's:
+numpy picks its SIMD ``exp`` and summation kernels from the processor's features (AVX-512
+or not), numba compiles for the host CPU. So the golden comparison is a tolerance on every
+machine. The numpy backend reproduced the file bit for bit on the machine that made it and
+differs by about 1e-13 relative on an AMD EPYC without AVX-512; the numba backend differs
+by about 1e-15 relative on protocols that never go slack and by up to ~1e-8 nm in length in
+long slack phases (history), inside the allowance. Bit-identity is checked where it can
+hold, on the running machine against itself: a run against a loop of steps, a state
+round trip, and (tests/test_replay.py) a recording against its replay.
 """
 
 from __future__ import annotations
@@ -25,7 +32,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
-import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -113,21 +119,18 @@ def test_run_reproduces_golden_outputs(name, backend):
     b = _batch(name, backend)
     out = b.run(dt, fa, cmd)
     _check(name, out, params)
-    if backend == "numpy" and platform.machine() == "x86_64":
-        # the file's own model (slack rules off, as its params are read): bit for bit
-        # where it was made (x86-64; numpy's SIMD sums may round otherwise elsewhere)
-        for c in COLUMNS:
-            np.testing.assert_array_equal(out[c], GOLDEN[f"{name}/{c}"], err_msg=c)
     assert b.step_count == fa.shape[0]
     n_ref = GOLDEN[f"{name}/n_final"]
     assert np.max(np.abs(b.bound_distribution - n_ref)) <= 1e-9
 
 
-@needs_numba
+@pytest.mark.parametrize("backend", BACKEND_PARAMS)
 @pytest.mark.parametrize("name", PROTOCOLS)
-def test_numba_run_equals_a_loop_of_step_bit_for_bit(name):
+def test_run_equals_a_loop_of_step_bit_for_bit(name, backend):
     params, dt, fa, cmd, _ = _protocol(name)
-    a, b = _batch(name, "numba"), _batch(name, "numba")
+    if backend == "numpy":  # the first 400 steps (a slack onset in fast_shortening)
+        fa, cmd = fa[:400], cmd[:400]
+    a, b = _batch(name, backend), _batch(name, backend)
     out = a.run(dt, fa, cmd)
     for k in range(fa.shape[0]):
         r = b.step(dt, fa[k], cmd[k])

@@ -5,15 +5,15 @@
 * ``slack_min_bound_fraction`` (default 1e-9): below it, with no passive force over the
   step's lengths, the half-sarcomere is unloaded and follows the command.
 
-Both 0 give the model from before these rules bit for bit (tests/test_kernels.py holds
-the golden file to that, and the numba backend to digests of its pre-change outputs).
+Both 0 give the model from before these rules: tests/test_kernels.py holds both backends to
+the golden file within its tolerance, and the numba backend is held bit for bit to digests
+of its rules-off outputs where they are known for the running platform.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import platform
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +24,7 @@ from test_kernels import _check, _protocol  # the golden-file helpers
 from xbridge_ros.core import HalfSarcomere, HalfSarcomereBatch, HalfSarcomereParams, preset
 from xbridge_ros.core.model import numba_available
 from xbridge_ros.core.params import ParameterError
+from xbridge_ros.core.platform_id import fingerprint_id
 from xbridge_ros.core.protocols import expand, load_protocol
 
 DT = 1e-3
@@ -82,15 +83,15 @@ def test_bad_slack_rule_parameters_are_refused_by_name(changes, message):
 
 
 # ------------------------------------------------------- rules off: the old model
-@pytest.mark.skipif(not numba_available(), reason="numba is not installed")
-@pytest.mark.skipif(platform.machine() != "x86_64",
-                    reason="digests recorded on x86-64 (numba's floats there)")
-def test_rules_off_numba_reproduces_its_outputs_from_before_the_rules():
-    # sha256 (first 32 hex digits) of every output column and the final distribution of
-    # the golden protocols on the numba backend, made with the code before the rules
-    # (commit d38c89b); the numpy backend is held to the golden file bit for bit in
-    # tests/test_kernels.py
-    before = {
+#: sha256 (first 32 hex digits) of every output column and the final distribution of the
+#: golden protocols on the numba backend with the rules off, per platform
+#: (:func:`~xbridge_ros.core.platform_id.fingerprint_id`: numba's code and so its last
+#: bits are the host processor's). ``origin``: made with the code before the rules (commit
+#: d38c89b) on the machine of the golden file, whose fingerprint was not stored; the
+#: others with later code on the named machine, after the tolerance check below and the
+#: origin digests had shown the rules-off path unchanged.
+RULES_OFF_DIGESTS = {
+    "origin": {
         "fast_shortening": "b7c54d27d58a0445ffcb028141819b4c",
         "history": "0eabdb056dd3ca9b84112cd7d336e3c6",
         "isometric": "549dec0214fc359b062a592dbdca62f7",
@@ -98,19 +99,43 @@ def test_rules_off_numba_reproduces_its_outputs_from_before_the_rules():
         "mixed_random": "7fa029714a10bc7264a091e0116620e9",
         "small_steps": "0275c456ef049939d1db958a79963fca",
         "stretch": "6cf3aa10e45d93cef95347bda75575fd",
-    }
-    for name, digest in before.items():
-        params = [HalfSarcomereParams.from_dict({**json.loads(s), **OFF})
-                  for s in GOLDEN[f"{name}/params"]]
-        b = HalfSarcomereBatch(params, initial_length_nm=GOLDEN[f"{name}/initial_length"],
-                               backend="numba")
-        out = b.run(float(GOLDEN[f"{name}/dt"]), GOLDEN[f"{name}/f_act"],
-                    GOLDEN[f"{name}/cmd"])
-        h = hashlib.sha256()
-        for c in COLUMNS:
-            h.update(np.ascontiguousarray(out[c]).tobytes())
-        h.update(b.bound_distribution.tobytes())
-        assert h.hexdigest()[:32] == digest, name
+    },
+    "13cd68fbb1a4": {  # AMD EPYC (znver3, AVX2, no AVX-512), numba 0.68.1, numpy 2.4.6
+        "fast_shortening": "d5a4c70043a807ea6af0ba7b22868916",
+        "history": "ff90e55b66c8a14c5de819e0186ea103",
+        "isometric": "d1028d14cb0f2c786faaf9a9b2f559d4",
+        "min_length": "70926fcaa9ca1ab54a29a30043e4e046",
+        "mixed_random": "f42f16edb1819795fb7593f80f9b7357",
+        "small_steps": "5b49073b70582de36ee8c9ea96054fde",
+        "stretch": "3f72a7a2f3316795920018d4224052ca",
+    },
+}
+
+
+def _rules_off_numba(name: str):
+    params = [HalfSarcomereParams.from_dict({**json.loads(s), **OFF})
+              for s in GOLDEN[f"{name}/params"]]
+    b = HalfSarcomereBatch(params, initial_length_nm=GOLDEN[f"{name}/initial_length"],
+                           backend="numba")
+    out = b.run(float(GOLDEN[f"{name}/dt"]), GOLDEN[f"{name}/f_act"], GOLDEN[f"{name}/cmd"])
+    return params, out, b
+
+
+@pytest.mark.skipif(not numba_available(), reason="numba is not installed")
+def test_rules_off_numba_reproduces_the_model_from_before_the_rules():
+    # on every platform: the golden file (the numpy model before the rules) within the
+    # golden tolerance of tests/test_kernels.py; where this platform's digests are known,
+    # bit for bit
+    digests = RULES_OFF_DIGESTS.get(fingerprint_id("numba"))
+    for name in RULES_OFF_DIGESTS["origin"]:
+        params, out, b = _rules_off_numba(name)
+        _check(name, out, params)
+        if digests is not None:
+            h = hashlib.sha256()
+            for c in COLUMNS:
+                h.update(np.ascontiguousarray(out[c]).tobytes())
+            h.update(b.bound_distribution.tobytes())
+            assert h.hexdigest()[:32] == digests[name], name
 
 
 # ------------------------------------------------------- the force tolerance

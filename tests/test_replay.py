@@ -8,6 +8,7 @@ recorded and replayed in test_node_recording.py).
 from __future__ import annotations
 
 import csv
+import json
 import subprocess
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from conftest import installed_executable
 
 from xbridge_ros.cli.main import main as xbridge
 from xbridge_ros.core.model import HalfSarcomere, numba_available
+from xbridge_ros.core.platform_id import PLATFORM_KEY, platform_fingerprint
 from xbridge_ros.recording import (
     BOOL,
     FLOAT64,
@@ -253,3 +255,105 @@ def test_bad_files_give_one_line_errors(run_path, tmp_path, capsys) -> None:
     r = subprocess.run([exe, "replay", str(corrupt)], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "corrupt" in r.stderr
+
+
+# ------------------------------------------------- platforms: bit-identity or tolerance
+def _with_platform(rec, path: Path, platform_json: str | None, edit=None) -> Path:
+    """``rec`` rewritten with its stored platform fingerprint replaced (None: removed)."""
+    meta = {k: dict(v) for k, v in rec.metadata.items()}
+    if platform_json is None:
+        meta["xbridge"].pop(PLATFORM_KEY)
+    else:
+        meta["xbridge"][PLATFORM_KEY] = platform_json
+    return rewrite(rec, path, meta=meta, edit=edit)
+
+
+def _scaled_force(factor: float, i: int = 123):
+    return lambda topic, k, t, v: (t, v * factor if topic == "/m/force" and k == i else v)
+
+
+def test_a_recording_stores_this_platform_and_verifies_bit_identically(run_path, capsys):
+    rec = read_recording(run_path)
+    stored = json.loads(rec.metadata["xbridge"][PLATFORM_KEY])
+    backend = rec.metadata["xbridge"]["backend"]
+    assert stored == platform_fingerprint(backend)
+    assert {"machine", "python", "numpy", "numpy_cpu_features"} <= set(stored)
+    assert ("llvm_cpu" in stored) == (backend == "numba")
+    rc, out, _ = run_cli([str(run_path), "--verify"], capsys)
+    assert rc == 0 and "verify: OK, bit-identical (recorded on this platform)" in out
+
+
+def test_another_platform_is_compared_within_the_tolerance(run_path, tmp_path, capsys):
+    rec = read_recording(run_path)
+    other = dict(json.loads(rec.metadata["xbridge"][PLATFORM_KEY]),
+                 numpy="1.26.4", numpy_cpu_features=["SSE", "SSE2", "AVX512F"])
+    force = np.array([v for _, v in rec.messages["/m/force"]])
+    span = float(force.max() - force.min())
+    # a deviation of 1e-12 of the force's range: within the default 1e-9
+    small = 1.0 + 1e-12 * span / abs(force[123])
+    near = _with_platform(rec, tmp_path / "near.mcap", json.dumps(other), _scaled_force(small))
+    rc, out, _ = run_cli([str(near), "--verify"], capsys)
+    first = out.splitlines()[1]
+    assert rc == 0, out
+    assert first.startswith("verify: OK, recorded on another platform (")
+    assert "numpy 1.26.4 (here" in first and "AVX512F" in first
+    assert "within 1e-09 of each output's range (largest" in first and "force" in first
+    # --exact asks for bit-identity anyway; a tighter --rtol fails it too
+    rc, out, _ = run_cli([str(near), "--verify", "--exact"], capsys)
+    assert rc == 1 and "bit-identity is required: 1 output values differ" in out
+    rc, out, _ = run_cli([str(near), "--verify", "--rtol", "1e-13"], capsys)
+    assert rc == 1 and "beyond 1e-13 of the output's range: force deviates by" in out
+    # 1e-6 of the range is beyond the default: exit 1 with the largest deviation
+    big = 1.0 + 1e-6 * span / abs(force[123])
+    far = _with_platform(rec, tmp_path / "far.mcap", json.dumps(other), _scaled_force(big))
+    rc, out, _ = run_cli([str(far), "--verify"], capsys)
+    line = out.splitlines()[1]
+    assert rc == 1 and line.startswith("verify: FAILED, recorded on another platform")
+    rel = float(line.split("force deviates by ")[1].split()[0])
+    assert rel == pytest.approx(1e-6, rel=1e-3)
+    # the same tiny deviation on this platform fails: bit-identity holds here
+    here = _with_platform(rec, tmp_path / "here.mcap", rec.metadata["xbridge"][PLATFORM_KEY],
+                          _scaled_force(small))
+    rc, out, _ = run_cli([str(here), "--verify"], capsys)
+    assert rc == 1 and "recorded on this platform, so bit-identity is required" in out
+
+
+def test_a_recording_without_fingerprint_is_platform_unknown(run_path, tmp_path, capsys):
+    rec = read_recording(run_path)
+    old = _with_platform(rec, tmp_path / "old.mcap", None)
+    rc, out, _ = run_cli([str(old), "--verify"], capsys)
+    assert rc == 0 and ("verify: OK, bit-identical (platform unknown, recorded without a "
+                        "fingerprint)") in out
+    near = _with_platform(rec, tmp_path / "near.mcap", None, _scaled_force(1.0 + 1e-14))
+    rc, out, _ = run_cli([str(near), "--verify"], capsys)
+    assert rc == 0 and ("verify: OK, platform unknown, recorded without a fingerprint: "
+                        "within 1e-09") in out
+    for bad in ("0", "-1e-9", "nan", "x"):
+        with pytest.raises(SystemExit) as exc:
+            xbridge(["replay", str(old), "--verify", "--rtol", bad])
+        assert exc.value.code == 2
+    assert "--rtol" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not numba_available(), reason="needs numba")
+def test_another_backend_is_another_platform(run_path, capsys) -> None:
+    rc, out, _ = run_cli([str(run_path), "--verify", "--backend", "numpy"], capsys)
+    first = out.splitlines()[1]
+    assert rc == 0 and first.startswith("verify: OK, recorded on another platform (backend")
+    assert "within 1e-09" in first
+
+
+def test_judge_counts_slack_flips_but_fails_a_moved_output() -> None:
+    from xbridge_ros.replay import Deviation
+    from xbridge_ros.replay.verdict import PlatformMatch, judge
+
+    other = PlatformMatch("other", "numpy 1 (here 2)", {}, {})
+    flips = [Deviation("force", 10, 1e-13, 3, 1e5), Deviation("slack", 10, 2.0, 2)]
+    v = judge(flips, other)
+    assert v.ok and not v.exact and v.slack_flips == 2 and "2 slack-flag flips" in v.line
+    moved = [Deviation("force", 10, 0.0, 0, 1e5), Deviation("hs_length", 10, 1e-6, 4, 100.0)]
+    v = judge(moved, other)
+    assert not v.ok and v.worst_output == "hs_length" and v.worst_relative == 1e-8
+    const = [Deviation("bound_fraction", 10, 1e-15, 1, 0.0)]  # a constant output moved
+    assert not judge(const, other).ok
+    assert judge(const, PlatformMatch("same", "", {}, {})).exact

@@ -22,19 +22,38 @@ def add_parser(sub) -> None:
                     "bound_fraction, f_overlap, slack 0/1, hs_length_nm, and the mode's "
                     "fibre/tendon lengths in m and spindle rates in spikes/s) or OUT.mcap (a "
                     "recording like the input with the re-simulated outputs). --verify "
-                    "compares with the recorded outputs and exits 1 unless all are "
-                    "bit-identical. Unreadable or invalid recordings exit 2 with one line.")
+                    "compares with the recorded outputs: on the platform that made the "
+                    "recording (its stored fingerprint: processor features, Python, numpy, "
+                    "numba) every output must be bit-identical; on another platform, or for "
+                    "a recording without a fingerprint, within --rtol of each output's "
+                    "range. It prints one line saying which, and exits 1 on a deviation "
+                    "beyond that. Unreadable or invalid recordings exit 2 with one line.")
     p.add_argument("recording", metavar="RUN.mcap")
     p.add_argument("-o", "--output", metavar="OUT.mcap|OUT.csv")
     p.add_argument("--verify", action="store_true",
                    help="compare with the recorded outputs; exit 1 on any deviation")
+    p.add_argument("--rtol", type=_positive_float, default=None, metavar="R",
+                   help="with --verify on another platform: the largest deviation allowed, "
+                        "relative to each output's range over the run (default 1e-9)")
+    p.add_argument("--exact", action="store_true",
+                   help="with --verify: require bit-identity on any platform")
     p.add_argument("--allow-truncated", action="store_true",
                    help="replay a recording without MCAP footer (killed writer) up to its "
                         "last complete chunk")
     p.add_argument("--backend", choices=("numpy", "numba"),
                    help="model backend (default: the one recorded; another one agrees only "
-                        "to rounding, about 1e-13 relative, so --verify then fails)")
+                        "to rounding, so --verify then compares within --rtol)")
     p.set_defaults(func=run)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
+    return value
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         write_csv,
         write_mcap,
     )
+    from ..replay.verdict import DEFAULT_RTOL, judge, platform_match
     try:
         t0 = time.perf_counter()
         rec, info, result = replay_file(args.recording, verify_outputs=args.verify,
@@ -67,12 +87,14 @@ def run(args: argparse.Namespace) -> int:
             print(f"wrote {args.output}")
         if args.verify:
             devs, vnote = verify(rec, info, result)
-            ok = all(d.mismatches == 0 for d in devs)
-            print(f"verify: {'OK, bit-identical' if ok else 'FAILED'}"
+            match = platform_match(info.metadata, info.backend, result.backend)
+            verdict = judge(devs, match, rtol=args.rtol or DEFAULT_RTOL,
+                            exact=True if args.exact else None)
+            print(f"verify: {'OK' if verdict.ok else 'FAILED'}, {verdict.line}"
                   f"{'; ' + vnote if vnote else ''}")
             for line in format_deviations(devs):
                 print(line)
-            return 0 if ok else 1
+            return 0 if verdict.ok else 1
     except (RecordingError, ReplayError) as exc:
         raise UserError(str(exc)) from None
     return 0

@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.platform_id import PLATFORM_KEY, fingerprint_json
 from ..runtime.modes import ALL_COMMANDS, ALL_OUTPUTS
 from . import (
     BOOL,
@@ -202,7 +203,9 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
         package_version: ``xbridge_ros.__version__``.
         params_json: :meth:`HalfSarcomereParams.to_json` of the model.
         dt_s: model time step, s (stored with ``repr``: exact).
-        backend: the model backend the node steps with, ``numpy`` or ``numba``.
+        backend: the model backend the node steps with, ``numpy`` or ``numba``; the
+            fingerprint of the platform that decides its last bits is stored with it
+            (``platform_json``, :mod:`xbridge_ros.core.platform_id`).
         initial_length_nm: initial / reset length, nm.
         initial_activation: initial / reset activation, fraction.
         cross_section_area_m2: area at the start, m^2 (per tick: applied field).
@@ -254,6 +257,7 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
         "start_steps_since_reset": str(int(steps_since_reset)),
         "started_clock_ns": str(int(started_clock_ns)),
         "time_base": "node clock (/clock under use_sim_time, else system time), ns",
+        PLATFORM_KEY: fingerprint_json(backend),
     } | ({"muscles_json": json.dumps([dict(m) for m in muscles])} if muscles else {})
 
 

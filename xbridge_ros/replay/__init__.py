@@ -44,6 +44,7 @@ from .. import __version__
 from ..core.driver import DriverConfig, MuscleDriver
 from ..core.model import ModelInputError
 from ..core.params import HalfSarcomereParams, ParameterError
+from ..core.platform_id import PLATFORM_KEY, fingerprint_json
 from ..recording import (
     FLOAT64,
     FLOAT64_MULTI_ARRAY,
@@ -484,6 +485,10 @@ class Deviation:
     """Largest absolute difference (unit of the output; for slack: mismatches)."""
     mismatches: int
     """Ticks whose values are not bit-identical."""
+    scale: float = math.nan
+    """Range (max - min) of the recorded output over the compared ticks, its unit; NaN
+    for a flag (slack). Cross-platform tolerances are relative to it
+    (:mod:`xbridge_ros.replay.verdict`)."""
 
 
 def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[Deviation], str]:
@@ -525,7 +530,9 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
         worst = float(np.nanmax(np.where(same, 0.0, absdev), initial=0.0))
         if not np.all(same) and worst == 0.0:  # -0.0 vs 0.0 or NaN payloads
             worst = math.nan
-        devs.append(Deviation(key, n, worst, int(np.count_nonzero(~same))))
+        finite = got[np.isfinite(got)]
+        scale = float(finite.max() - finite.min()) if finite.size else 0.0
+        devs.append(Deviation(key, n, worst, int(np.count_nonzero(~same)), scale))
     return devs, note
 
 
@@ -593,6 +600,7 @@ def write_mcap(path: str | os.PathLike[str], rec: Recording, info: RunInfo,
     meta = dict(info.metadata)
     meta["replayed_from"] = str(rec.path)
     meta["replay_backend"] = result.backend
+    meta[PLATFORM_KEY] = fingerprint_json(result.backend)  # the outputs were computed here
     applied = info.applied_topic
     topics = {name: FLOAT64 for name in info.command_topics.values()}
     out_keys = info.output_keys
