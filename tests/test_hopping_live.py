@@ -191,3 +191,69 @@ def test_hopping_demo_runs_records_and_verifies(ros_domain, tmp_path: Path) -> N
     assert "re-ran 150 loop steps offline: bit-identical" in p.stdout
     assert (tmp_path / "hopping.mcap").is_file()
     assert (tmp_path / "hopping_demo.png").stat().st_size > 10000
+
+
+def _first_answer_without_anchor(context, spinner, ns: str, anchor_s: float,
+                                 wait_s: float) -> list:
+    """Start muscle_node (hopper parameters, ``sim_time_anchor_s:=anchor_s``), never send
+    the anchor /clock: the step-0 commands, then only /clock = 1 s + 1 ms, re-sent as
+    body_node does (a lost or coalesced anchor, the start-up race of issue #22). Returns
+    the stamps (ns) of the muscle_states that came within ``wait_s``, or if none came, of
+    those that came after /clock = 1 s + 2 ms."""
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    args = ros_args({**muscle_node_parameters(MUSCLE, 1e-3, muscle_file()),
+                     "sim_time_anchor_s": anchor_s})
+    muscle = subprocess.Popen([installed_executable("muscle_node"), "--ros-args",
+                               "-r", f"__ns:={ns}", *args],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    stamps: list = []
+    node = Node("lost_anchor", namespace=ns, context=context)
+    node.create_subscription(JointState, "muscle_states", lambda m: stamps.append(
+        m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 10)
+    pub_a = node.create_publisher(Float64, "activation", 10)
+    pub_l = node.create_publisher(Float64, "mtu_length_cmd", 10)
+    pub_c = node.create_publisher(Clock, "/clock", 10)
+    spinner.add(node)
+    try:
+        end = time.monotonic() + 60
+        while not all(p.get_subscription_count() for p in (pub_a, pub_l, pub_c)):
+            assert time.monotonic() < end and muscle.poll() is None, "no muscle on the graph"
+            time.sleep(0.02)
+        pub_a.publish(Float64(data=0.0))
+        pub_l.publish(Float64(data=float(MUSCLE.rest_mtu_length_m)))
+        t1 = Clock()
+        t1.clock.sec, t1.clock.nanosec = 1, 1_000_000
+        end = time.monotonic() + wait_s
+        while not stamps and time.monotonic() < end:
+            pub_c.publish(t1)
+            time.sleep(0.2)
+        if not stamps:  # then the next step's clock: the muscle is alive, one step late
+            t1.clock.nanosec = 2_000_000
+            end = time.monotonic() + 60
+            while not stamps and time.monotonic() < end:
+                pub_c.publish(t1)
+                time.sleep(0.2)
+    finally:
+        stop(muscle)
+    return stamps
+
+
+@pytest.mark.ros
+def test_a_lost_anchor_clock_cannot_stall_the_lockstep(ros_context, spinner) -> None:
+    # the muscle's schedule is anchored at body_node's anchor_time_s from the start, so the
+    # first /clock it receives runs step 0 even if the anchor never arrived
+    assert _first_answer_without_anchor(ros_context, spinner, "/hop_lost", 1.0, 60.0) \
+        == [10**9 + 10**6]
+
+
+@pytest.mark.ros
+def test_without_a_fixed_anchor_a_lost_anchor_stalls(ros_context, spinner) -> None:
+    # the old behaviour (sim_time_anchor_s 0: anchor at the first reading): the step-0
+    # clock becomes the anchor and no step runs on it -- what body_node met under load
+    # (it waits for step 0's answer); the next clock runs one step: the schedule is shifted
+    assert _first_answer_without_anchor(ros_context, spinner, "/hop_stall", 0.0, 4.0) \
+        == [10**9 + 2 * 10**6]

@@ -322,3 +322,20 @@ def test_a_plain_command_arriving_during_a_tick_with_stamped_ones_is_kept() -> N
 
     loop.tick(clock)
     assert loop.commands.values == {"activation": 0.7, "length_cmd_nm": 1170.0}
+
+
+def test_a_fixed_anchor_runs_the_steps_of_the_first_reading():
+    s = StepScheduler(1e-4, 50)
+    s.anchor_at(1_000_000_000)
+    assert s.anchored and s.model_time_ns == 1_000_000_000
+    assert s.plan(1_000_000_000).n_steps == 0  # the anchor itself: no step
+    assert s.plan(1_001_000_000).n_steps == 10  # then each reading its steps
+    t = StepScheduler(1e-4, 50)
+    t.anchor_at(1_000_000_000)
+    assert t.plan(1_001_000_000).n_steps == 10  # the anchor reading lost: the same steps
+    assert t.model_time_ns == s.model_time_ns == 1_001_000_000
+    u = StepScheduler(1e-4, 50)  # without: the first reading anchors, one step late
+    assert u.plan(1_001_000_000).anchored and u.plan(1_001_000_000).n_steps == 0
+    for bad in (0, -5):
+        with pytest.raises(ValueError, match="must be > 0"):
+            s.anchor_at(bad)

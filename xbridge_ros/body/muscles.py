@@ -137,16 +137,25 @@ def crossbridge_driver(muscle: HopperMuscle, backend: str = "auto") -> MuscleDri
     return MuscleDriver(muscle.driver_config(backend))
 
 
+#: The /clock time of the lockstep's anchor (body_node's ``anchor_time_s`` default and
+#: the muscle's ``sim_time_anchor_s`` in :func:`muscle_node_parameters`), s.
+ANCHOR_TIME_S = 1.0
+
+
 def muscle_node_parameters(muscle: HopperMuscle, loop_dt_s: float,
-                           params_file: str | Path) -> dict[str, Any]:
+                           params_file: str | Path,
+                           anchor_time_s: float = ANCHOR_TIME_S) -> dict[str, Any]:
     """muscle_node parameters that run exactly :func:`crossbridge_driver` under sim time.
 
     ``params_file`` is a file whose ``params`` key holds ``muscle.hs_params`` (the shipped
     hopper_muscle.yaml, or one written by :func:`write_params_file`). The node ticks once
     per loop step (``publish_rate_hz = 1 / loop_dt_s``) and runs ``loop_dt_s / dt_s`` model
-    steps of ``dt_s`` per tick with the held commands.
+    steps of ``dt_s`` per tick with the held commands. Its step schedule is anchored at
+    ``anchor_time_s`` (body_node's parameter of that name) from the start, so the
+    lockstep does not depend on the muscle receiving the anchor /clock.
     """
-    return {"use_sim_time": True, "dt_s": float(muscle.dt_s),
+    return {"use_sim_time": True, "sim_time_anchor_s": float(anchor_time_s),
+            "dt_s": float(muscle.dt_s),
             "publish_rate_hz": 1.0 / float(loop_dt_s), "params_file": str(params_file),
             "initial_length_nm": float(muscle.hs_params.optimal_length_nm), "mode": "mtu",
             "tendon_model": "none",

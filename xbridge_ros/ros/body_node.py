@@ -42,7 +42,7 @@ import time
 from typing import Any
 
 from ..body.loop import RECORD_FIELDS, BodyLoop, LoopConfig, LoopError, Perturbation
-from ..body.muscles import load_hopper_muscle
+from ..body.muscles import ANCHOR_TIME_S, load_hopper_muscle
 from ..body.reflex import ReflexParams
 from ..core.params import ParameterError
 
@@ -54,7 +54,8 @@ PARAMS: dict[str, tuple[Any, str]] = {
     "loop_dt_s": (0.001, "loop step, s (the muscle ticks once per step)"),
     "duration_s": (2.0, "run length, s of simulated time; then the node exits 0"),
     "initial_height_m": (0.30, "torso height at the start (a drop), m"),
-    "anchor_time_s": (1.0, "/clock value of the muscle's anchor tick (no step), s"),
+    "anchor_time_s": (ANCHOR_TIME_S, "/clock value of the muscle's anchor (no step), s: "
+                                     "the muscle's sim_time_anchor_s"),
     "muscle_timeout_s": (5.0, "longest wait for the muscle's answer to one step, s"),
     "startup_timeout_s": (60.0, "longest wait for the muscle to appear on the graph, s"),
     "first_step_timeout_s": (60.0, "longest wait for the muscle's answer to step 0 (may "
@@ -313,7 +314,8 @@ def _make_node_class():
                         f"{timeout:g} s: no muscle_states and muscle_activity stamped "
                         f"{t_ns} ns (last stamps: "
                         + ", ".join(f"{t} {v}" for t, v in last.items())
-                        + "); is muscle_node running with use_sim_time:=true, mode:=mtu, "
+                        + "); is muscle_node running with use_sim_time:=true, "
+                        f"sim_time_anchor_s:={self.anchor_ns * 1e-9:g}, mode:=mtu, "
                         f"spindle_enabled:=true and publish_rate_hz:="
                         f"{1.0 / self.config.loop_dt_s:g}?")
                 self.step_wait_s += time.perf_counter() - t_wait

@@ -215,6 +215,9 @@ class MuscleNode(Node):
         except MuscleConfigError as exc:
             raise NodeStartupError(str(exc)) from None
         loop = self._loop
+        if sim and float(v["sim_time_anchor_s"]) > 0.0:
+            # a lockstep simulator's anchor: the first /clock after it runs its steps
+            loop.scheduler.anchor_at(round(float(v["sim_time_anchor_s"]) * 1e9))
         self._cmd = loop.commands  # the first (or only) muscle's
         self._initial_length = float(v["initial_length_nm"])
         cfg = loop.config

@@ -165,6 +165,14 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
         'or an rtprio limit; refused: one warning, normal scheduling); 0 = normal',
         range=(0, 99)),
     ParameterSpec(
+        'sim_time_anchor_s', 0.0,
+        'under use_sim_time: the /clock time, s, at which the step schedule is anchored from '
+        'the start, so that the first /clock reading after it already runs the steps since then '
+        '(a lockstep simulator sets it to the time of its anchor; body_node: anchor_time_s, then '
+        'a lost or coalesced first /clock cannot shift the schedule); 0 = anchor at the first '
+        '/clock reading. Ignored on the wall clock',
+        range=(0.0, 1e9)),
+    ParameterSpec(
         'mode', 'length',
         'what the length-side command is: length = half-sarcomere length (length_cmd, nm); mtu = '
         'muscle-tendon length (mtu_length_cmd, m) through a series tendon; force = force '
@@ -252,7 +260,8 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
 PER_MUSCLE = tuple(n for n in MUSCLE_PARAMETERS if n not in (
     "muscles", "per_muscle_topics", "dt_s", "publish_rate_hz", "qos_depth", "qos_reliability",
     "qos_command_reliability", "timed_command_interpolation", "timed_command_max_lead_s",
-    "max_catchup_steps", "record_path", "executor", "tick_source", "tick_thread_priority"))
+    "max_catchup_steps", "record_path", "executor", "tick_source", "tick_thread_priority",
+    "sim_time_anchor_s"))
 
 
 def muscle_parameter_specs(name: str, node_values: dict) -> list[ParameterSpec]:

@@ -139,6 +139,18 @@ class StepScheduler:
             self.t0_ns = int(now_ns) - self.anchor_offset_ns
             self._last_ns = int(now_ns)
 
+    def anchor_at(self, t0_ns: int) -> None:
+        """Anchor the schedule at clock time ``t0_ns`` (> 0) now, before any reading: the
+        first reading after it runs the steps since ``t0_ns`` (a lockstep simulator's
+        anchor, so that a lost or coalesced first clock message cannot shift the
+        schedule). ``anchor_offset_ns`` does not apply."""
+        t0_ns = int(t0_ns)
+        if t0_ns <= 0:
+            raise ValueError(f"t0_ns={t0_ns!r} must be > 0")
+        self.t0_ns = t0_ns
+        self.consumed = 0
+        self._last_ns = t0_ns
+
     @property
     def anchored(self) -> bool:
         """True once a non-zero clock reading has anchored the schedule."""
