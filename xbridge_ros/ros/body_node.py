@@ -3,7 +3,9 @@
 It runs :class:`xbridge_ros.body.loop.BodyLoop` (the same coupling rule as the offline
 loop) with the muscle in a ``muscle_node`` process (``mode:=mtu``,
 ``tendon_model:=none``, ``spindle_enabled:=true``, ``use_sim_time:=true``,
-``publish_rate_hz = 1 / loop_dt_s``; see docs/hopping.md). Handshake of loop step k:
+``publish_rate_hz = 1 / loop_dt_s``, ``sim_time_anchor_s`` = ``anchor_time_s``: the
+muscle's schedule is anchored there from the start, so no lost or coalesced anchor
+``/clock`` can shift it; see docs/hopping.md). Handshake of loop step k:
 
 1. publish ``activation`` (a_k) and ``mtu_length_cmd`` (L_k, m) (and ``mtu_velocity``,
    m/s, for plotting; reliable QoS);
