@@ -166,6 +166,26 @@ def muscle_node_parameters(muscle: HopperMuscle, loop_dt_s: float,
             "length_cmd_max_nm": 10000.0, "executor": "events"}
 
 
+#: How body_node steps the muscle (its ``coupling``): the /clock lockstep or the
+#: co-simulation step (docs/cosim.md).
+COUPLINGS = ("clock", "cosim")
+
+
+def muscle_node_parameters_for(coupling: str, muscle: Any, loop_dt_s: float,
+                               params_file: Any) -> dict[str, Any]:
+    """The muscle_node parameters that run the hopper's muscle for ``coupling``: those of
+    :func:`xbridge_ros.body.muscles.muscle_node_parameters` (the /clock lockstep), and for
+    ``cosim`` without use_sim_time and with ``step_mode: cosim``."""
+    p = muscle_node_parameters(muscle, loop_dt_s, params_file)
+    if coupling == "cosim":
+        p["use_sim_time"] = False
+        p.pop("sim_time_anchor_s", None)  # the start request anchors the model time
+        p["step_mode"] = "cosim"
+    elif coupling != "clock":
+        raise ValueError(f"coupling={coupling!r} must be one of {', '.join(COUPLINGS)}")
+    return p
+
+
 def write_params_file(muscle: HopperMuscle, path: str | Path) -> Path:
     """Write ``{params: <hs_params>}`` for muscle_node's ``params_file``."""
     import yaml

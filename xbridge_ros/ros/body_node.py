@@ -44,7 +44,12 @@ import time
 from typing import Any
 
 from ..body.loop import RECORD_FIELDS, BodyLoop, LoopConfig, LoopError, Perturbation
-from ..body.muscles import ANCHOR_TIME_S, load_hopper_muscle
+from ..body.muscles import (  # noqa: F401 (muscle_node_parameters_for: re-exported)
+    ANCHOR_TIME_S,
+    COUPLINGS,
+    load_hopper_muscle,
+    muscle_node_parameters_for,
+)
 from ..body.reflex import ReflexParams
 from ..core.params import ParameterError
 
@@ -70,8 +75,6 @@ PARAMS: dict[str, tuple[Any, str]] = {
                           "use_sim_time) or cosim (one cosim/request and one cosim/reply per "
                           "step; muscle_node with step_mode:=cosim; docs/cosim.md)"),
 }
-#: Values of ``coupling``.
-COUPLINGS = ("clock", "cosim")
 for _f, _v in ReflexParams().to_dict().items():
     PARAMS[f"reflex_{_f}"] = (float(_v), f"reflex {_f} (xbridge_ros.body.reflex)")
 
@@ -83,23 +86,6 @@ ROW_TOPIC = "/hopping/loop_row"
 SIGNAL_TOPICS = {"/hopping/activation": "activation", "/hopping/mtu_length": "mtu_length_m",
                  "/hopping/force": "force_N", "/hopping/ia_rate": "ia_rate_spikes_per_s",
                  "/hopping/height": "height_m", "/hopping/contact": "contact"}
-
-
-def muscle_node_parameters_for(coupling: str, muscle: Any, loop_dt_s: float,
-                               params_file: Any) -> dict[str, Any]:
-    """The muscle_node parameters that run the hopper's muscle for ``coupling``: those of
-    :func:`xbridge_ros.body.muscles.muscle_node_parameters` (the /clock lockstep), and for
-    ``cosim`` without use_sim_time and with ``step_mode: cosim``."""
-    from ..body.muscles import muscle_node_parameters
-
-    p = muscle_node_parameters(muscle, loop_dt_s, params_file)
-    if coupling == "cosim":
-        p["use_sim_time"] = False
-        p.pop("sim_time_anchor_s", None)  # the start request anchors the model time
-        p["step_mode"] = "cosim"
-    elif coupling != "clock":
-        raise ValueError(f"coupling={coupling!r} must be one of {', '.join(COUPLINGS)}")
-    return p
 
 
 class BodyStartupError(RuntimeError):
