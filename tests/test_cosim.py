@@ -324,3 +324,32 @@ def test_any_rclpy_publisher_can_drive_it(ros_context, spinner) -> None:
     assert r.header.stamp.sec == 3 and r.header.stamp.nanosec == 2_000_000
     assert list(r.name)[0] == "muscle" and len(r.position) == len(r.name) == len(r.effort)
     assert muscle.loop.scheduler.steps_total == 20
+
+
+@pytest.mark.ros
+def test_a_muscle_set_steps_in_one_request(ros_context, spinner) -> None:
+    """A node of two muscles: one request carries both muscles' commands, one reply both
+    states (names first, then the quantities), each equal to its own driver."""
+    from xbridge_ros.ros.cosim import reply_values
+
+    muscle = _muscle_node(ros_context, "/set", muscles=["flexor", "extensor"])
+    spinner.add(muscle)
+    _, client = _client(ros_context, spinner, "/set")
+    assert client.wait_for_server(20.0)
+    rest = client.start(0, 60.0)
+    assert rest.name[:2] == ("flexor", "extensor")
+    assert "extensor/ia_rate" in rest.name and len(rest.name) == 10
+    L = MUSCLE.rest_mtu_length_m
+    drivers = {"flexor": crossbridge_driver(MUSCLE), "extensor": crossbridge_driver(MUSCLE)}
+    cmds = {"flexor": (0.7, L * 0.99), "extensor": (0.2, L * 1.01)}
+    for k in range(1, 6):
+        r = client.step(k * 3_000_000, {f"{m}/{c}": v for m, (a, Lm) in cmds.items()
+                                        for c, v in (("activation", a),
+                                                     ("mtu_length_cmd", Lm))}, 5.0)
+        v = reply_values(r)
+        for m, (a, Lm) in cmds.items():
+            ref = drivers[m].run_held(MUSCLE.dt_s, 30, {"activation": a, "mtu_length_m": Lm})
+            assert v[m][2] == ref["force"] and v[f"{m}/ia_rate"][0] == \
+                ref["ia_rate_spikes_per_s"]
+            assert v[m][0] == pytest.approx(Lm, rel=1e-12)
+            assert (v[m][1] == 0.0) if k > 1 else True  # constant length: no velocity

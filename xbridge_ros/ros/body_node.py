@@ -1,7 +1,17 @@
 """``body_node``: the MuJoCo hopper as a ROS 2 node, the clock of the closed loop.
 
 It runs :class:`xbridge_ros.body.loop.BodyLoop` (the same coupling rule as the offline
-loop) with the muscle in a ``muscle_node`` process (``mode:=mtu``,
+loop) with the muscle in a ``muscle_node`` process, coupled in one of two ways
+(parameter ``coupling``; :func:`xbridge_ros.body.muscles.muscle_node_parameters_for`
+gives the muscle's parameters for each):
+
+* ``cosim``: the co-simulation step (docs/cosim.md; muscle_node ``step_mode:=cosim``, no
+  sim time): a start request at the anchor, then per loop step k one ``cosim/request``
+  (a_k, L_k, stamped t_{k+1}) and one ``cosim/reply`` (F_k, Ia(t_{k+1}), the echoed
+  length and slack), through :class:`xbridge_ros.ros.cosim.CosimClient` (re-sent until
+  answered; no reply within ``muscle_timeout_s``: one error line naming the muscle
+  node, exit 1); the previous step's outputs are published while the muscle steps;
+* ``clock`` (the default): the ``/clock`` lockstep below, muscle_node (``mode:=mtu``,
 ``tendon_model:=none``, ``spindle_enabled:=true``, ``use_sim_time:=true``,
 ``publish_rate_hz = 1 / loop_dt_s``, ``sim_time_anchor_s`` = ``anchor_time_s``: the
 muscle's schedule is anchored there from the start, so no lost or coalesced anchor

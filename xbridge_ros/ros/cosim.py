@@ -48,7 +48,6 @@ from ..runtime.cosim import (
     JointStateDecoder,
     decode_joint_state,
 )
-from ..runtime.loop import output_column
 
 #: Topic names (relative to the muscle node's namespace).
 REQUEST_TOPIC = "cosim/request"
@@ -91,7 +90,6 @@ class ReplyLayout:
         self._keys = tuple(m.output_keys for m in muscles)
         n = len(muscles)
         self._n = n
-        self._mtu = np.flatnonzero([m.config.mode == "mtu" for m in muscles])
         self._scale = np.array([m.config.n_half_sarcomeres_in_series * 1e-9 for m in muscles])
         names = list(labels)
         self._slots: list[tuple[str, np.ndarray, np.ndarray]] = []
@@ -114,25 +112,19 @@ class ReplyLayout:
         self._prev: tuple[int, np.ndarray] | None = None
         #: The bytes of the last reply (re-sent for a duplicate).
         self.last: bytes | None = None
-        # one muscle: the positions of its outputs in its values tuple (no arrays)
-        self._one = None
-        if n == 1:
-            keys = self._keys[0]
-            ix = {k: keys.index(k) for k in keys}
-            length = ((ix["fiber_length"], ix["tendon_length"], 1.0)
-                      if muscles[0].config.mode == "mtu" else (ix["hs_length"], None,
-                                                               float(self._scale[0])))
-            self._one = (length, ix["force"], [(int(d[0]), ix[k]) for k, d, _ in self._slots])
-
-    def lengths(self, values: Any) -> np.ndarray:
-        """The SI lengths of every muscle (fibre; MTU in mtu mode), m."""
-        keys = self._keys
-        length = output_column(values, keys, "hs_length") * self._scale
-        if self._mtu.size:
-            m = self._mtu
-            length[m] = (output_column(values, keys, "fiber_length")
-                         + output_column(values, keys, "tendon_length"))[m]
-        return length
+        # per muscle: where its reply entries come from in its values tuple (plain floats:
+        # cheaper than arrays over the muscles up to hundreds of them)
+        self._rows = []
+        for i, (m, keys) in enumerate(zip(muscles, self._keys)):
+            ix = {k: j for j, k in enumerate(keys)}
+            if m.config.mode == "mtu":
+                length = (ix["fiber_length"], ix["tendon_length"], 1.0)
+            else:
+                length = (ix["hs_length"], None, float(self._scale[i]))
+            slots = [(int(dest[list(src).index(i)]), ix[key])
+                     for key, dest, src in self._slots if i in src]
+            self._rows.append((length, ix["force"], slots))
+        self._prev_len = [0.0] * n
 
     def encode(self, t_ns: int, values: Any, start: bool = False) -> bytes:
         """The reply stamped t_ns of a tick's values (None: NaN everywhere)."""
@@ -143,32 +135,22 @@ class ReplyLayout:
             vel[:n] = 0.0
             eff[:n] = np.nan
             self._prev = None
-        elif self._one is not None:  # one muscle: plain floats
-            (i_len, i_tendon, scale), i_force, slots = self._one
-            row = values[0]
-            length = row[i_len] + row[i_tendon] if i_tendon is not None else row[i_len] * scale
-            pos[0] = length
-            prev = self._prev
-            if start or prev is None or t_ns <= prev[0]:
-                vel[0] = 0.0
-            else:
-                vel[0] = (length - prev[1]) / ((t_ns - prev[0]) * 1e-9)
-            self._prev = (t_ns, length)
-            eff[0] = row[i_force]
-            for dest, src in slots:
-                pos[dest] = row[src]
         else:
-            length = self.lengths(values)
-            pos[:n] = length
-            prev = self._prev
-            if start or prev is None or t_ns <= prev[0]:
-                vel[:n] = 0.0
-            else:
-                vel[:n] = (length - prev[1]) / ((t_ns - prev[0]) * 1e-9)
-            self._prev = (t_ns, length)
-            eff[:n] = output_column(values, self._keys, "force")
-            for key, dest, src in self._slots:
-                pos[dest] = output_column(values, self._keys, key)[src]
+            prev_t = self._prev[0] if self._prev is not None else None
+            fresh = start or prev_t is None or t_ns <= prev_t
+            dt_s = 1.0 if fresh else (t_ns - prev_t) * 1e-9
+            prev_len = self._prev_len
+            for i, (row, ((i_len, i_tendon, scale), i_force, slots)) in enumerate(
+                    zip(values, self._rows)):
+                length = row[i_len] + row[i_tendon] if i_tendon is not None \
+                    else row[i_len] * scale
+                pos[i] = length
+                vel[i] = 0.0 if fresh else (length - prev_len[i]) / dt_s
+                prev_len[i] = length
+                eff[i] = row[i_force]
+                for dest, src in slots:
+                    pos[dest] = row[src]
+            self._prev = (t_ns, None)
         self.last = self._enc.encode(t_ns)
         return self.last
 
