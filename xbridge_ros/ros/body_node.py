@@ -202,6 +202,11 @@ def _make_node_class():
             self._thread = threading.Thread(target=self._run, name="body_loop", daemon=True)
             self._thread.start()
 
+        def destroy_node(self) -> None:
+            if self.cosim is not None:
+                self.cosim.close()
+            super().destroy_node()
+
         # ---------------------------------------------------------------- inputs
         @staticmethod
         def _stamp_ns(msg) -> int:

@@ -236,17 +236,21 @@ class CosimService:
 
 
 class CosimClient:
-    """A simulator's side of the co-simulation step (module doc). The node must be spun
-    by an executor on another thread (the replies arrive through it).
+    """A simulator's side of the co-simulation step (module doc).
 
     Args:
         node: the simulator's rclpy node.
         prefix: the muscle node's namespace relative to ``node``'s, with a trailing
             ``/`` (e.g. ``"arm/"``); "" = the same namespace.
         resend_s: an unanswered request is re-sent this often, s.
+        polled: the thread that calls :meth:`wait` takes the replies itself (a wait set
+            of the reply subscription, which no executor then serves): one thread
+            hand-off fewer per step. False: the replies come through the executor that
+            spins ``node`` on another thread.
     """
 
-    def __init__(self, node: Any, prefix: str = "", resend_s: float = RESEND_S) -> None:
+    def __init__(self, node: Any, prefix: str = "", resend_s: float = RESEND_S,
+                 polled: bool = True) -> None:
         from sensor_msgs.msg import JointState
 
         self._node = node
@@ -254,6 +258,14 @@ class CosimClient:
         self._pub = node.create_publisher(JointState, prefix + REQUEST_TOPIC, qos)
         self._sub = node.create_subscription(JointState, prefix + REPLY_TOPIC, self._on_reply,
                                              qos, raw=True)
+        self._wait_set = None
+        if polled:
+            from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+            # taken from the executors (they list a node's _subscriptions; rclpy has no
+            # public polled subscription; muscle_node polls its commands the same way)
+            node._subscriptions.remove(self._sub)
+            self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
         self._cond = threading.Condition()
         self._waiting: int | None = None
         self._reply: JointStateData | None = None
@@ -275,6 +287,36 @@ class CosimClient:
             if r.stamp_ns == self._waiting and self._reply is None:
                 self._reply = r
                 self._cond.notify_all()
+
+    def _poll(self, end: float, resend: float) -> None:
+        """Take replies in this thread until the awaited one, the timeout or a stop."""
+        ws, sub = self._wait_set, self._sub
+        handle, typ = sub.handle, sub.msg_type
+        while self._reply is None:
+            now = time.monotonic()
+            if now >= end or self.stopping:
+                return
+            if now >= resend:
+                self._pub.publish(self._data)
+                self.resent += 1
+                resend = now + self.resend_s
+            ws.clear_entities()
+            with handle:
+                ws.add_subscription(handle)
+            # at most 0.1 s per wait, so that a stop is seen
+            ws.wait(max(0, int((min(end, resend, now + 0.1) - now) * 1e9)))
+            while True:
+                with handle:
+                    m = handle.take_message(typ, True)
+                if m is None:
+                    break
+                self._on_reply(m[0])
+
+    def close(self) -> None:
+        """Give a polled reply subscription back to the node (before destroy_node)."""
+        if self._wait_set is not None and self._sub not in self._node._subscriptions:
+            self._node._subscriptions.append(self._sub)
+            self._wait_set = None
 
     def server_name(self) -> str:
         """The muscle node(s) subscribing the request topic, or a sentence saying none."""
@@ -326,6 +368,8 @@ class CosimClient:
         Raises :class:`CosimError` (refused), :class:`CosimTimeout` (no reply)."""
         cond, t_ns = self._cond, self._waiting
         end, resend = self._sent_at + timeout_s, self._sent_at + self.resend_s
+        if self._wait_set is not None:
+            self._poll(end, resend)
         with cond:
             while self._reply is None:
                 now = time.monotonic()
