@@ -292,8 +292,7 @@ def node_overhead(n: int, reps: int = 2000) -> dict[str, float]:
             with node_lock:
                 d = session.decide(req.stamp_ns, req.name, req.position)
                 t2 = pc()
-                for i, topic, value in d.commands:
-                    node.hold_commands(i, topic, (value,))
+                svc.hold(d)
                 t3 = pc()
                 res = node.run_tick(lambda d=d: d.t_ns, take=False)
                 t4 = pc()

@@ -216,8 +216,7 @@ class CosimService:
                 self._pub.publish(self.layout.encode(d.t_ns, session.rest_outputs(),
                                                      start=True))
                 return
-            for i, topic, value in d.commands:
-                node.hold_commands(i, topic, (value,))
+            self.hold(d)
             res = node.run_tick(lambda: d.t_ns, take=False)
             if res.steps != d.n_steps or res.error:
                 why = res.error or f"ran {res.steps} of {d.n_steps} model steps"
@@ -225,6 +224,19 @@ class CosimService:
                 return
             self._pub.publish(self.layout.encode(d.t_ns, res.values))
             self.work_ns.append(time.perf_counter_ns() - t0)
+
+    def hold(self, d: Any) -> None:
+        """Hold a step's commands (checked by the session): through the node while it
+        records (the recorders log them), else straight into the command sets."""
+        node = self._node
+        if node.recording_commands:
+            for i, topic, value in d.commands:
+                node.hold_commands(i, topic, (value,))
+            return
+        muscles = self.session.loop.muscles
+        names = self.session.spec_names
+        for i, topic, value in d.commands:
+            muscles[i].commands.hold(names[(i, topic)], value)
 
     def summary(self) -> str:
         """One line: requests by kind and the median work per step request, us."""

@@ -381,6 +381,11 @@ class MuscleNode(Node):
         # command log times (recording) on the model time, as the ticks' records
         self._now_ns = lambda: loop.scheduler.model_time_ns or 0
 
+    @property
+    def recording_commands(self) -> bool:
+        """Whether recorders are attached (received commands are then logged)."""
+        return bool(self._recorders)
+
     def forget_outputs(self) -> None:
         """After a reset by the co-simulation start: the next velocities are 0."""
         self._state_out.forget()

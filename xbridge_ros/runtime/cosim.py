@@ -179,9 +179,12 @@ class CosimSession:
         loop.scheduler.anchor_offset_ns = 0
         #: entry name -> (muscle index, command topic)
         self.names: dict[str, tuple[int, str]] = {}
+        #: (muscle index, command topic) -> the driver command name it sets
+        self.spec_names: dict[tuple[int, str], str] = {}
         for i, m in enumerate(loop.muscles):
             for topic in m.commands.topics:
                 self.names[f"{m.name}/{topic}" if m.name else topic] = (i, topic)
+                self.spec_names[(i, topic)] = m.commands.spec(topic).name
         self.dt_ns = loop.dt_s * 1e9
         #: Requests handled: starts, steps, duplicates, refused.
         self.counts = {"start": 0, "step": 0, "duplicate": 0, "refused": 0}
