@@ -11,6 +11,7 @@ reply that never comes, with and without a node on the request topic).
 from __future__ import annotations
 
 import math
+import subprocess
 import threading
 import time
 
@@ -353,3 +354,28 @@ def test_a_muscle_set_steps_in_one_request(ros_context, spinner) -> None:
                 ref["ia_rate_spikes_per_s"]
             assert v[m][0] == pytest.approx(Lm, rel=1e-12)
             assert (v[m][1] == 0.0) if k > 1 else True  # constant length: no velocity
+
+
+@pytest.mark.ros
+def test_a_cosim_run_records_and_replays_bit_for_bit(ros_context, spinner, tmp_path) -> None:
+    """record_path in cosim mode: the recording of the requests' steps replays
+    bit-identically (xbridge replay --verify), the steps logged at the model time."""
+    from conftest import installed_executable
+
+    path = tmp_path / "cosim.mcap"
+    muscle = _muscle_node(ros_context, "/rec", record_path=str(path))
+    spinner.add(muscle)
+    _, client = _client(ros_context, spinner, "/rec")
+    assert client.wait_for_server(20.0)
+    client.start(10**9, 60.0)
+    L = MUSCLE.rest_mtu_length_m
+    for k in range(1, 41):
+        client.step(10**9 + k * 1_000_000, {"activation": 0.02 * k,
+                                            "mtu_length_cmd": L * (1 - 0.0005 * k)}, 5.0)
+    spinner.executor.remove_node(muscle)
+    muscle.close()
+    muscle.destroy_node()
+    p = subprocess.run([installed_executable("xbridge"), "replay", str(path), "--verify"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "bit-identical" in p.stdout + p.stderr
