@@ -379,3 +379,24 @@ def test_a_cosim_run_records_and_replays_bit_for_bit(ros_context, spinner, tmp_p
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "bit-identical" in p.stdout + p.stderr
+
+
+@pytest.mark.ros
+def test_a_fault_in_a_step_is_refused_and_stops_the_node(ros_context, spinner) -> None:
+    """A bug inside a step (here: the model raising) is answered as refused with the
+    error, logged, and handed to the node's main loop (tick_error) to end the process."""
+    from xbridge_ros.ros.cosim import CosimError
+
+    muscle = _muscle_node(ros_context, "/fault")
+    spinner.add(muscle)
+    _, client = _client(ros_context, spinner, "/fault")
+    assert client.wait_for_server(20.0)
+    client.start(0, 30.0)
+
+    def boom(*a, **k):
+        raise RuntimeError("boom")
+
+    muscle.run_tick = boom
+    with pytest.raises(CosimError, match="internal error: RuntimeError\\('boom'\\)"):
+        client.step(1_000_000, {"activation": 0.1}, 5.0)
+    assert isinstance(muscle.tick_error, RuntimeError)

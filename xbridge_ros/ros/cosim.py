@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -54,6 +55,8 @@ REQUEST_TOPIC = "cosim/request"
 REPLY_TOPIC = "cosim/reply"
 #: History depth of both topics (reliable, KEEP_LAST).
 COSIM_QOS_DEPTH = 100
+#: Step requests whose work is kept for the summary's median (the most recent).
+WORK_STATS_LEN = 200_000
 #: The simulator re-sends an unanswered request every this many seconds.
 RESEND_S = 0.2
 #: The activity quantities of a reply: output key -> entry suffix.
@@ -185,10 +188,25 @@ class CosimService:
                                              qos, raw=True)
         self._warn = ThrottledReporter(1.0, node.get_logger().warning)
         self._decoder = JointStateDecoder()
-        #: Wall time of each handled request's work in the node (decode to publish), ns.
-        self.work_ns: list[int] = []
+        #: Wall time of the recent step requests' work in the node (decode to publish), ns.
+        self.work_ns: deque[int] = deque(maxlen=WORK_STATS_LEN)
 
     def _on_request(self, data: bytes) -> None:
+        try:
+            self._handle(data)
+        except Exception as exc:  # a bug: refuse, log, and end the node (main sees it)
+            import traceback
+
+            self._node.get_logger().error("cosim request failed, stopping: " + "".join(
+                traceback.format_exception(exc)).rstrip())
+            self._node.tick_error = exc
+            try:
+                req = decode_joint_state(data)
+                self._pub.publish(refused_bytes(req.stamp_ns, f"internal error: {exc!r}"))
+            except Exception:
+                pass
+
+    def _handle(self, data: bytes) -> None:
         t0 = time.perf_counter_ns()
         node, session = self._node, self.session
         try:
