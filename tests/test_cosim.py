@@ -400,3 +400,28 @@ def test_a_fault_in_a_step_is_refused_and_stops_the_node(ros_context, spinner) -
     with pytest.raises(CosimError, match="internal error: RuntimeError\\('boom'\\)"):
         client.step(1_000_000, {"activation": 0.1}, 5.0)
     assert isinstance(muscle.tick_error, RuntimeError)
+
+
+@pytest.mark.ros
+def test_a_reset_mid_run_ends_the_session(ros_context, spinner) -> None:
+    from std_srvs.srv import Trigger
+
+    from xbridge_ros.ros.cosim import CosimError
+
+    muscle = _muscle_node(ros_context, "/rst")
+    spinner.add(muscle)
+    node, client = _client(ros_context, spinner, "/rst")
+    assert client.wait_for_server(20.0)
+    client.start(0, 30.0)
+    client.step(1_000_000, {"activation": 0.3}, 5.0)
+    cli = node.create_client(Trigger, "muscle/reset")
+    assert cli.wait_for_service(timeout_sec=20.0)
+    fut = cli.call_async(Trigger.Request())
+    end = time.monotonic() + 20
+    while not fut.done() and time.monotonic() < end:
+        time.sleep(0.01)
+    assert fut.result().success
+    with pytest.raises(CosimError, match="no session"):
+        client.step(2_000_000, {"activation": 0.3}, 5.0)
+    client.start(0, 30.0)  # a new start begins a new session
+    assert client.step(1_000_000, {"activation": 0.3}, 5.0).stamp_ns == 1_000_000
