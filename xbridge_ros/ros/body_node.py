@@ -512,6 +512,8 @@ def main(args: list[str] | None = None) -> int:
 
     def on_exit(node) -> None:
         node.stopping = True
+        if node.cosim is not None:
+            node.cosim.stopping = True  # its waits end within 0.1 s
         node._thread.join(timeout=5.0)
         if node.error is None and node.done and not node.stopped_early:
             print(f"[body_node] done: {node.summary()}", file=sys.stderr, flush=True)
