@@ -343,6 +343,27 @@ def load() -> str:
     return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
+def pairs(n: int, duration_s: float) -> int:
+    """n back-to-back pairs (lockstep, then cosim) of the live hopper: both RTFs and the
+    ratio of each pair, with the load before each pair."""
+    ratios = []
+    for i in range(n):
+        before = load()
+        c = live(duration_s, coupling="clock")
+        s = live(duration_s, coupling="cosim")
+        if c is None or s is None:
+            continue
+        ratios.append(s["rtf"] / c["rtf"])
+        print(f"  pair {i + 1} ({before}): clock {c['rtf']:.3f}x, cosim {s['rtf']:.3f}x "
+              f"(muscle step {s['muscle_tick_us']:.0f} us, transport {s['transport_us']:.0f} "
+              f"us); cosim / clock {ratios[-1]:.2f}", flush=True)
+    if ratios:
+        ratios.sort()
+        print(f"cosim / clock real-time factor: median {ratios[len(ratios) // 2]:.2f} over "
+              f"{len(ratios)} pairs")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs")
@@ -350,8 +371,13 @@ def main() -> int:
     ap.add_argument("--muscles", type=lambda t: [int(x) for x in t.split(",") if x],
                     default=[1, 10, 100], help="live muscle-set sizes (default 1,10,100)")
     ap.add_argument("--skip-floor", action="store_true", help="no live floor run")
+    ap.add_argument("--pairs", type=int, default=0,
+                    help="only: N back-to-back pairs of live hopper runs, /clock lockstep "
+                         "then cosim, and their ratios (for a noisy machine)")
     a = ap.parse_args()
     os.environ.update(_env())  # this process's rclpy nodes on the same domain and range
+    if a.pairs:
+        return pairs(a.pairs, 0.5 if a.quick else 2.0)
     dur = 0.5 if a.quick else 2.0
     run_offline(LoopConfig(duration_s=0.05))  # warm-up (kernel load)
     print(f"offline closed loop, 1 kHz, {dur:g} s simulated, 10 muscle steps of 0.1 ms per "
