@@ -26,6 +26,7 @@
     tick_source: auto           # thread (own wall-clock thread, least CPU) | timer (rclpy timer) | auto (read-only)
     tick_thread_priority: 0     # 1..99: SCHED_FIFO tick thread (needs CAP_SYS_NICE or rtprio); 0 normal (read-only)
     use_sim_time: false         # true: model time follows /clock
+    sim_time_anchor_s: 0.0      # under sim time: /clock time the schedule is anchored at; 0 = the first /clock (read-only)
     # ---- modes (docs/muscle_node.md "Modes"; all read-only)
     mode: length                # length (length_cmd, nm) | mtu (mtu_length_cmd, m) | force (force_cmd)
     activation_input: direct    # direct (activation, 0..1) | calcium (calcium, mol/L)

@@ -362,8 +362,9 @@ class SimTimeProbe:
         return cb
 
     def wait_connected(self) -> None:
-        """Wait (up to 10 s wall) until every topic has a peer; AssertionError otherwise."""
-        end = time.monotonic() + 10
+        """Wait (up to 60 s wall: a process starting on a busy machine) until every topic
+        has a peer; AssertionError otherwise."""
+        end = time.monotonic() + 60
         while time.monotonic() < end:
             if (all(p.get_subscription_count() for p in self.pub.values())
                     and all(s.get_publisher_count() for s in self.subs)

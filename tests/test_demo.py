@@ -16,7 +16,10 @@ def test_demo_drives_the_node_through_topics_records_and_verifies(ros_domain, tm
     installed_executable("protocol_player")
     xbridge = installed_executable("xbridge")
     out = tmp_path / "demo"
-    proc = subprocess.run([xbridge, "demo", "--out", str(out), "--rate-factor", "2.0"],
+    # commands 0.5 s ahead of their stamps: a busy machine's stalls do not delay them past
+    # their time (at the default 50 ms a late stretch command makes a length step)
+    proc = subprocess.run([xbridge, "demo", "--out", str(out), "--rate-factor", "2.0",
+                           "--stamped-lead-s", "0.5"],
                           capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "bit-identical" in proc.stdout

@@ -135,7 +135,12 @@ def test_sigint_in_the_first_60_ms_is_no_traceback_of_the_package_and_never_lost
     imports, and for body_node from its node module's and rclpy's.)"""
     script = str(console_script(exe, tmp_path))
     outcomes = []
-    for delay_ms in range(0, 61, 3):
+    # then later, until one SIGINT has come after the handlers (a busy machine starts
+    # the interpreter later than 60 ms): the window is covered whatever the load
+    later = (90, 140, 220, 350, 600, 1000, 2000)
+    for delay_ms in (*range(0, 61, 3), *later):
+        if delay_ms > 60 and 0 in outcomes:
+            break
         p = subprocess.Popen([script, *ARGS.get(exe, ())], stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True)
         time.sleep(delay_ms / 1000)

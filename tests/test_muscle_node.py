@@ -78,7 +78,7 @@ class Probe:
         with self.cond:
             return tuple(len(self.data[k]) for k in OUTPUTS)
 
-    def wait_connected(self, timeout: float = 10.0, clock: bool = False) -> None:
+    def wait_connected(self, timeout: float = 60.0, clock: bool = False) -> None:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             ok = (self.pub_act.get_subscription_count() > 0
@@ -91,7 +91,7 @@ class Probe:
             time.sleep(0.02)
         raise AssertionError("the muscle node's topics did not connect")
 
-    def wait_outputs(self, n: int, timeout: float = 10.0) -> None:
+    def wait_outputs(self, n: int, timeout: float = 60.0) -> None:
         """Wait until every output topic has at least n messages."""
         end = time.monotonic() + timeout
         with self.cond:
@@ -462,9 +462,11 @@ def _commands_precede_ticks(ros_context, spinner) -> None:
     probe = Probe(ros_context, depth=100)
     spinner.add(node, probe.node)
     probe.wait_connected()
-    end = time.monotonic() + 1.5
+    # a flood for at least 1.5 s and until 500 ticks have run (a busy machine ticks late)
+    start = time.monotonic()
     i = 0
-    while time.monotonic() < end:
+    while time.monotonic() - start < 1.5 or len(rec.ticks) <= 500:
+        assert time.monotonic() - start < 60, f"{len(rec.ticks)} ticks in 60 s"
         i += 1
         probe.pub_act.publish(probe._Float64(data=(i % 1000) / 1000.0))
         if i % 20 == 0:

@@ -92,7 +92,8 @@ def test_three_muscles_in_one_node_match_the_offline_loop_with_stamped_states(
     names = list(activity[-1].name)
     assert names[:2] == ["a/bound_fraction", "a/slack"] and len(names) == 6
     assert activity[-1].position[0] == want[0][1]
-    end = time.monotonic() + 3  # /diagnostics, once a second
+    diags.clear()  # one published after the 30 ticks (once a second)
+    end = time.monotonic() + 30
     while not diags and time.monotonic() < end:
         time.sleep(0.05)
     status = {s.name: s for s in diags[-1].status}

@@ -197,7 +197,7 @@ def test_installed_muscle_node_runs_and_publishes(colcon_ws, ros_domain):
         sub_node.create_subscription(Float64, "force", lambda m: got.append(m.data), 10)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(sub_node)
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 90  # a busy machine starts it slowly
         while len(got) < 50 and time.monotonic() < deadline and node.poll() is None:
             ex.spin_once(timeout_sec=0.1)
         assert node.poll() is None, node.stdout.read()

@@ -37,7 +37,7 @@ def test_stamped_player_sends_each_command_its_lead_before_its_stamp(ros_context
     probe = Node("stamped_probe", context=ros_context)
     got: list = []
     probe.create_subscription(JointState, "muscle_commands",
-                              lambda m: got.append((time.time_ns(), m)), 1000)
+                              lambda m: got.append((time.time_ns(), m)), 5000)
     spinner.add(player.node, probe)
     end = time.monotonic() + 60
     while not (player.done and len(got) >= len(sched.messages)) and time.monotonic() < end:

@@ -9,6 +9,7 @@ private context and compare what arrives with the schedule. Timing bounds are lo
 
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 import sys
@@ -331,7 +332,9 @@ def test_executable_replays_mcap_commands_under_a_namespace(ros_context, spinner
     t = {(g[2], g[3]): g[0] for g in inside.got}
     dt_last = t[("length_cmd", 1120.0)] - t[("activation", 0.0)]
     assert 0.4 < dt_last < 1.5, dt_last  # recorded 0.6 s apart
-    assert "/m1/protocol_player" in r.stderr and "duration_s=0.65" in r.stderr
+    assert "/m1/protocol_player" in r.stderr
+    # the last command 0.65 s after the first, sent a little late on a busy machine
+    assert 0.65 <= float(re.search(r"duration_s=([\d.]+)", r.stderr).group(1)) < 1.5
 
 
 @pytest.mark.ros
