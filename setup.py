@@ -97,6 +97,8 @@ setup(
             "pytest>=7",
             "hypothesis>=6",
             "ruff>=0.5",
+            # lint-imports: the layer contract in .importlinter (tests/test_lint.py)
+            "import-linter>=2.18",
             "rosbags>=0.10",
             "opensim>=4.5",
             "colcon-core",
