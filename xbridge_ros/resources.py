@@ -10,6 +10,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from .errors import UserError
+
 PACKAGE = "xbridge_ros"
 
 
@@ -81,3 +83,12 @@ def executable(name: str) -> str:
         pass
     raise FileNotFoundError(f"cannot find the executable {name!r} (run scripts/setup.sh, or "
                             "source your ROS workspace)")
+
+
+def find_executable(name: str) -> str:
+    """:func:`executable`, but a missing executable is a :class:`~xbridge_ros.errors.UserError`
+    (one line for the user)."""
+    try:
+        return executable(name)
+    except FileNotFoundError as exc:
+        raise UserError(str(exc)) from None

@@ -23,14 +23,14 @@ START_TIMEOUT_S = 60.0
 
 
 def _exe(name: str) -> str:
-    from ..cli.demo import find_executable
+    from ..resources import find_executable
 
     return find_executable(name)
 
 
 def run_hopping_demo(out_dir: str | Path, duration_s: float = 1.5) -> int:
     """Run the demo; 0 when the recording reproduces offline bit for bit."""
-    from ..cli.errors import UserError
+    from ..errors import UserError
     from .replay import replay_hopping
 
     if not (duration_s > 0):

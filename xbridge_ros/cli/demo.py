@@ -22,7 +22,7 @@ import threading
 import time
 from pathlib import Path
 
-from .. import resources
+from ..resources import find_executable
 from .errors import UserError
 
 NAMESPACE = "/xbridge_demo"
@@ -55,15 +55,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration-s", type=float, default=1.5,
                    help="hopping: simulated seconds (default 1.5)")
     p.set_defaults(func=run)
-
-
-def find_executable(name: str) -> str:
-    """Path of one of the package's executables (:func:`xbridge_ros.resources.executable`);
-    UserError if it is not installed."""
-    try:
-        return resources.executable(name)
-    except FileNotFoundError as exc:
-        raise UserError(str(exc)) from None
 
 
 class _Process:

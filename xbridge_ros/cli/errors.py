@@ -1,7 +1,8 @@
-"""The error a subcommand raises for a mistake the user can fix (one line, exit 2)."""
+"""The error a subcommand raises for a mistake the user can fix (one line, exit 2); it
+lives in :mod:`xbridge_ros.errors` so the layers under ``cli`` can raise it too."""
 
 from __future__ import annotations
 
+from ..errors import UserError
 
-class UserError(Exception):
-    """An error to report as one line, without a traceback."""
+__all__ = ["UserError"]

@@ -145,7 +145,7 @@ def run_sweep(name: str, grid: dict[str, list[float]], out_dir: str | Path,
 
 def run_sweep_cli(args: Any) -> int:
     """``xbridge experiment NAME --sweep ... [--dask N | --scheduler ADDR]``."""
-    from ..cli.errors import UserError
+    from ..errors import UserError
 
     try:
         if not args.sweep:
