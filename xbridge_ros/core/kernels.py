@@ -83,7 +83,7 @@ from .numerics import (  # noqa: E402, F401  (re-exported: the model reads them 
     ZERO_SEARCH_LIMIT_NM,
     fingerprint,
 )
-from .spindle import afferent_rates as _afferent_rates_py  # noqa: E402
+from .spindle_afferents import afferent_rates as _afferent_rates_py  # noqa: E402
 
 
 def _jit(fn, inline="never"):
