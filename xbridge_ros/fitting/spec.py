@@ -18,7 +18,6 @@ the file and the key.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -27,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..core.params import HalfSarcomereParams, ParameterError
-from .errors import FitError
+from .errors import FitError, number
 
 #: Parameter fields that cannot be fitted (strings, or the strain grid every batch shares).
 NOT_FITTABLE = ("rate_set", "passive_mode", "description", "x_min_nm", "x_max_nm", "dx_nm")
@@ -141,23 +140,6 @@ class FitSpec:
     def params_at(self, z: np.ndarray) -> HalfSarcomereParams:
         """The full parameter set at internal point z (raises ParameterError if invalid)."""
         return self.base.replace(**self.values(z))
-
-
-def number(where: str, value: Any, positive: bool = False) -> float:
-    """A spec value as a finite float (``positive``: also > 0); FitError naming ``where``."""
-    if isinstance(value, str):  # YAML 1.1 reads 5.0e15 (no sign) as a string
-        try:
-            value = float(value)
-        except ValueError:
-            pass
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise FitError(f"{where}: {value!r} is not a number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise FitError(f"{where}: {value!r} is not finite")
-    if positive and v <= 0:
-        raise FitError(f"{where}: {value!r} must be > 0")
-    return v
 
 
 def _mapping(where: str, value: Any) -> dict[str, Any]:

@@ -63,8 +63,7 @@ import numpy as np
 
 from ..core.hill import HillMuscle
 from ..core.params import HalfSarcomereParams
-from .errors import FitError
-from .spec import number
+from .errors import FitError, number
 
 #: Fewest data points a target may have.
 MIN_POINTS = 3
