@@ -2,7 +2,7 @@
 
 The executables' console scripts call the entry functions of
 :mod:`xbridge_ros.ros.entry_points`, whose first statement installs the stop handlers,
-before node_process, the node module and rclpy are imported. The window before them
+before the node module, node_process and rclpy are imported. The window before them
 that a package can close, from the console script's first line on, is what these tests
 pin down: only ``xbridge_ros``, ``xbridge_ros.ros`` and the entry module are imported
 while a SIGINT would still be a KeyboardInterrupt. (Before the script runs, the
@@ -31,13 +31,17 @@ from conftest import console_script, sigint_at_import, sigint_while_importing_rc
 BEFORE_HANDLERS = {"xbridge_ros", "xbridge_ros.ros", "xbridge_ros.ros.entry_points"}
 
 #: Modules each executable first imports after its handlers are installed, in order: the
-#: process shell (then the node module is not imported at all), one the node module
-#: imports early, and rclpy (imported by the node module, or by main() for
-#: protocol_player and body_node).
+#: node module itself (entry_points.launch then does not run its main()), one the node
+#: module imports early, and rclpy (imported by the node module, or by main() for
+#: protocol_player and body_node); and the process shell, node_process (imported by the
+#: node module, or by main()).
 TRIGGERS = {
-    "muscle_node": ("xbridge_ros.ros.node_process", "statistics", "rclpy"),
-    "protocol_player": ("xbridge_ros.ros.node_process", "xbridge_ros.ros.parameters", "rclpy"),
-    "body_node": ("xbridge_ros.ros.node_process", "numpy", "rclpy"),
+    "muscle_node": ("xbridge_ros.ros.muscle_node", "statistics", "rclpy",
+                    "xbridge_ros.ros.node_process"),
+    "protocol_player": ("xbridge_ros.ros.protocol_player", "xbridge_ros.ros.parameters",
+                        "rclpy", "xbridge_ros.ros.node_process"),
+    "body_node": ("xbridge_ros.ros.body_node", "numpy", "rclpy",
+                  "xbridge_ros.ros.node_process"),
 }
 ARGS = {"protocol_player": ("--ros-args", "-p", "protocol:=demo")}
 
@@ -69,7 +73,7 @@ def test_sigint_at_each_import_after_the_entry_module_is_a_clean_exit(
     assert set(unguarded) <= BEFORE_HANDLERS, unguarded
     assert r.returncode == 0, r.stdout
     assert "Traceback" not in r.stdout and "KeyboardInterrupt" not in r.stdout, r.stdout
-    if trigger == "xbridge_ros.ros.node_process":  # stopped before the node module
+    if trigger == f"xbridge_ros.ros.{exe}":  # stopped before the node's main()
         assert r.stdout.strip() == f"[{exe}] stopped during start-up", r.stdout
 
 

@@ -3,8 +3,10 @@
 ``muscle_node``, ``protocol_player`` and ``body_node`` enter here. A Ctrl-C in the first
 moments of a process must end it with one line, not a KeyboardInterrupt traceback, so
 each entry function's first statement makes SIGINT/SIGTERM set a stop flag; only then
-is :mod:`xbridge_ros.ros.node_process` imported, which imports the node module (rclpy's
-import alone takes ~0.5 s) and checks the flag (:func:`~xbridge_ros.ros.node_process.launch`).
+does :func:`launch` import the node module (rclpy's import alone takes ~0.5 s; the node
+module imports :mod:`xbridge_ros.ros.node_process`, the process shell, which reads the
+flag here) and check the flag. This module imports no other module of the package, so
+it sits under the process shell and the nodes (the layer contract, .importlinter).
 
 What runs before the handlers is kept to the console script's own lines and the imports
 of ``xbridge_ros``, ``xbridge_ros.ros`` and this module (well under a millisecond):
@@ -57,22 +59,37 @@ def exit_now(status: int) -> None:
     os._exit(status)
 
 
+def launch(module: str, label: str) -> int:
+    """Import ``module`` (slow: rclpy) and return its ``main()``, with the early stop
+    handlers installed (the entry functions below installed them already); a signal
+    before ``main()`` installs its own ends with one line, exit 0. (The import goes
+    through ``__import__``, as an import statement does, not importlib.import_module:
+    the same module, and the interpreter's ``import`` audit event, on which
+    tests/test_early_sigint.py sends its SIGINT, is raised for it too.)"""
+    install_stop_handlers()
+    mod = None
+    if not stop_requested:
+        __import__(module)
+        mod = sys.modules[module]
+    if mod is None or stop_requested:
+        print(f"[{label}] stopped during start-up", file=sys.stderr)
+        return 0
+    return int(mod.main() or 0)
+
+
 def muscle_node() -> int:
     """Entry point of the ``muscle_node`` executable."""
     install_stop_handlers()
-    from .node_process import launch
     return launch("xbridge_ros.ros.muscle_node", "muscle_node")
 
 
 def protocol_player() -> int:
     """Entry point of the ``protocol_player`` executable."""
     install_stop_handlers()
-    from .node_process import launch
     return launch("xbridge_ros.ros.protocol_player", "protocol_player")
 
 
 def body_node() -> int:
     """Entry point of the ``body_node`` executable."""
     install_stop_handlers()
-    from .node_process import launch
     return launch("xbridge_ros.ros.body_node", "body_node")

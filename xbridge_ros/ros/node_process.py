@@ -16,8 +16,9 @@ Start-up: the console scripts enter through :mod:`xbridge_ros.ros.entry_points`,
 functions install the stop handlers as their first statement, before this module, the
 node module and rclpy are imported (rclpy's import alone takes ~0.5 s), so a SIGINT in
 the first moments ends the process with one line instead of a KeyboardInterrupt
-traceback (or an ImportError from an interrupted C-extension import); :func:`launch`
-then imports the node module. :func:`run_node` installs its own handlers before its
+traceback (or an ImportError from an interrupted C-extension import);
+:func:`~xbridge_ros.ros.entry_points.launch` then imports the node module, which imports
+this module. :func:`run_node` installs its own handlers before its
 rclpy import and keeps a stop that arrived earlier. Bad values of rclpy's own parameters
 (``-p use_sim_time:=maybe``, rclpy raises while constructing the node) are one line and
 exit 2 like the nodes' own start-up errors.
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import faulthandler
 import gc
-import importlib
 import os
 import signal
 import sys
@@ -36,20 +36,9 @@ from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 from . import entry_points
+from .entry_points import launch  # noqa: F401  (its old home; the entry functions' own)
 
 T = TypeVar("T")
-
-
-def launch(module: str, label: str) -> int:
-    """Import ``module`` (slow: rclpy) and return its ``main()``, with the early stop
-    handlers installed (the entry functions of :mod:`.entry_points` installed them
-    already); a signal before ``main()`` installs its own ends with one line, exit 0."""
-    entry_points.install_stop_handlers()
-    mod = None if entry_points.stop_requested else importlib.import_module(module)
-    if mod is None or entry_points.stop_requested:
-        print(f"[{label}] stopped during start-up", file=sys.stderr)
-        return 0
-    return int(mod.main() or 0)
 
 
 def muscle_node_main() -> int:
