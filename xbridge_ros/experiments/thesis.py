@@ -276,9 +276,9 @@ def analyze_force_velocity(run: Run) -> dict[str, Any]:
     1 / ramp duration (``ramp_zero_crossing_velocity_L0_per_s`` names the first for what it
     is). ``steady_state_max_shortening_velocity_L0_per_s`` is the unloaded steady-state
     speed (long ramps until the bound distribution is steady, offset removed; the same at
-    every activation; :func:`xbridge_ros.fitting.curves.steady_state_vmax_L0_per_s`).
+    every activation; :func:`xbridge_ros.experiments.steady_state.steady_state_vmax_L0_per_s`).
     """
-    from ..fitting.curves import steady_state_vmax_L0_per_s
+    from .steady_state import steady_state_vmax_L0_per_s
 
     v = _sweep_array(run, "v_L0_per_s")
     fa = _sweep_array(run, "f_act")

@@ -1,7 +1,8 @@
 """Steady-state force-velocity of a parameter set, and the figures of a fitted preset.
 
 Force-velocity here is the *steady state*: by long constant-velocity ramps (the protocol
-of :class:`~xbridge_ros.fitting.targets.ForceVelocityTarget`, run as one batch) or by
+of :class:`~xbridge_ros.fitting.targets.ForceVelocityTarget`, run as one batch:
+:mod:`xbridge_ros.experiments.steady_state`, whose names this module re-exports) or by
 isotonic releases (:func:`xbridge_ros.core.force_control.run_isotonic_release`, the lab
 method), never a force read 25 ms into a 50 ms ramp (a transient of bridge elasticity,
 which scales as 1 / ramp duration; MODEL_SPEC "Rates").
@@ -23,83 +24,12 @@ import numpy as np
 from ..core.hill import HillMuscle
 from ..core.model import HalfSarcomereBatch
 from ..core.params import HalfSarcomereParams
-from ..core.rates import rates_per_s
-from .targets import ForceVelocityTarget
-
-
-def steady_ramp_seconds(params: HalfSarcomereParams) -> float:
-    """Longest ramp a steady-state point needs: 8 / (slowest detachment rate), 0.05..5 s."""
-    _, g = rates_per_s(params)
-    return float(np.clip(8.0 / float(np.min(g)), 0.05, 5.0))
-
-
-def steady_force_velocity(params: HalfSarcomereParams, velocities_L0_per_s: Any,
-                          dt_s: float | None = None, f_act: float = 1.0,
-                          ramp_nm: float = 100.0, max_ramp_s: float | None = None,
-                          settle_s: float | None = None,
-                          backend: str = "auto") -> dict[str, np.ndarray]:
-    """Steady-state force (bridges + passive) over isometric force, by long ramps.
-
-    Each velocity (L0/s, + = shortening) is a cell of one batch: isometric at ``f_act``,
-    then a ramp at that velocity whose command reaches L0 on the last step; the ramp
-    lasts ``ramp_nm`` / v, at most ``max_ramp_s`` (default :func:`steady_ramp_seconds`)
-    and at least 10 ms. ``dt_s`` defaults to ``params.recommended_dt_s`` or 1 ms.
-    Returns ``velocity_L0_per_s``, ``force_over_isometric``, ``force_iso_N_per_m2``.
-    """
-    v = np.asarray(velocities_L0_per_s, dtype=float)
-    dt = dt_s or params.recommended_dt_s or 1e-3
-    max_ramp = max_ramp_s or steady_ramp_seconds(params)
-    settle = settle_s if settle_s is not None else max(0.1, min(1.0, max_ramp))
-    t = ForceVelocityTarget(name="fv", kind="force_velocity", weight=1.0, x=v,
-                            data=np.zeros(v.size), scale=1.0, f_act=f_act, settle_s=settle,
-                            ramp_nm=ramp_nm, max_ramp_s=max_ramp, min_ramp_s=0.01)
-    proto = t.protocol(dt, params)
-    batch = HalfSarcomereBatch(params, n_cells=proto.n_cells,
-                               initial_length_nm=proto.initial_length_nm, backend=backend)
-    force = np.empty(proto.n_cells)
-    T = proto.n_steps
-    for k in range(0, T, 2000):
-        out = batch.run(dt, proto.f_act[k:k + 2000], proto.cmd_length_nm[k:k + 2000])
-        force = out["force"][-1]
-    return {"velocity_L0_per_s": v, "force_over_isometric": force[:-1] / force[-1],
-            "force_iso_N_per_m2": float(force[-1])}
-
-
-#: A steady force below this fraction of isometric counts as zero (slack, rounding).
-ZERO_FORCE_FRACTION = 1e-6
-
-
-def _first_zero(v: np.ndarray, F: np.ndarray) -> tuple[float, float] | None:
-    """The interval of the first fall of F from above to at most ZERO_FORCE_FRACTION."""
-    for j in range(1, v.size):
-        if F[j - 1] > ZERO_FORCE_FRACTION >= F[j]:
-            return float(v[j - 1]), float(v[j])
-    return None
-
-
-def steady_state_vmax_L0_per_s(params: HalfSarcomereParams, dt_s: float | None = None,
-                               f_act: float = 1.0, backend: str = "auto") -> float:
-    """Unloaded steady-state shortening velocity (L0/s): where steady bridge force falls to 0.
-
-    Any constant offset force (``passive_offset_N_per_m2``) is removed first: this is the
-    speed at which the bridges themselves bear nothing. Found on a geometric velocity grid
-    from 1e-4 to 100 L0/s, then refined on a linear grid inside the bracket and
-    interpolated. NaN if the force never falls to zero there.
-    """
-    p = params.replace(passive_offset_N_per_m2=0.0)
-    v = np.geomspace(1e-4, 100.0, 49)
-    F = steady_force_velocity(p, v, dt_s, f_act, backend=backend)["force_over_isometric"]
-    br = _first_zero(v, F)
-    if br is None:
-        return math.nan
-    v2 = np.linspace(br[0], br[1], 17)
-    F2 = steady_force_velocity(p, v2, dt_s, f_act, backend=backend)["force_over_isometric"]
-    br2 = _first_zero(v2, F2)
-    if br2 is None:
-        return br[1]
-    j = int(np.searchsorted(v2, br2[1]))
-    f1, f2 = F2[j - 1], max(F2[j], 0.0)
-    return float(v2[j - 1] + f1 * (v2[j] - v2[j - 1]) / (f1 - f2)) if f1 != f2 else br2[1]
+from ..experiments.steady_state import (  # noqa: F401  (re-exported: their old home)
+    ZERO_FORCE_FRACTION,
+    steady_force_velocity,
+    steady_ramp_seconds,
+    steady_state_vmax_L0_per_s,
+)
 
 
 def hill_error(params: HalfSarcomereParams, v_max_L0_per_s: float = 10.0, n: int = 21,

@@ -63,6 +63,7 @@ import numpy as np
 
 from ..core.hill import HillMuscle
 from ..core.params import HalfSarcomereParams
+from ..experiments.steady_state import ramp_durations_s, steady_ramp_inputs
 from .errors import FitError, number
 
 #: Fewest data points a target may have.
@@ -162,29 +163,16 @@ class ForceVelocityTarget(Target):
     read_length_nm: float = 0.0
 
     def ramp_durations_s(self, base: HalfSarcomereParams) -> np.ndarray:
-        v = np.abs(self.x) * base.optimal_length_nm
-        with np.errstate(divide="ignore"):
-            t = np.where(v > 0, self.ramp_nm / np.where(v > 0, v, 1.0), self.max_ramp_s)
-        return np.clip(t, self.min_ramp_s, self.max_ramp_s)
+        return ramp_durations_s(self.x, base.optimal_length_nm, self.ramp_nm,
+                                self.max_ramp_s, self.min_ramp_s)
 
     def protocol(self, dt_s: float, base: HalfSarcomereParams) -> Protocol:
-        L0 = base.optimal_length_nm
-        Lr = self.read_length_nm or L0
-        ramps = np.maximum(1, np.round(self.ramp_durations_s(base) / dt_s).astype(int))
-        n_settle = max(1, int(round(self.settle_s / dt_s)))
-        T = n_settle + int(ramps.max())
-        vel = np.append(self.x * L0, 0.0)  # nm/s, + = shortening; last: reference cell
-        ramps = np.append(ramps, 1)
-        cmd = np.empty((T, vel.size))
-        k = np.arange(T)[:, None]
-        # the command reaches Lr on the last step; before the ramp it holds the start
-        steps_to_end = (T - 1) - k  # 0 on the last step
-        start = Lr + vel * ramps * dt_s
-        cmd[:] = np.where(steps_to_end >= ramps, start, Lr + vel * steps_to_end * dt_s)
+        fa, cmd = steady_ramp_inputs(self.x, dt_s, base.optimal_length_nm, self.f_act,
+                                     self.settle_s, self.ramp_nm, self.max_ramp_s,
+                                     self.min_ramp_s, self.read_length_nm)
         if np.any(cmd <= 0):
             raise FitError(f"target {self.name!r}: a ramp would need a length <= 0 nm; "
                            "shorten ramp_nm or max_ramp_s")
-        fa = np.full((T, vel.size), self.f_act)
         return Protocol(fa, cmd, cmd[0].copy())
 
     def model_values(self, force: np.ndarray) -> np.ndarray:
