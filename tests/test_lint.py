@@ -69,3 +69,25 @@ def test_the_layer_contract_catches_each_kind_of_break(tmp_path):
     assert "xbridge_ros.recording.qos -> rclpy" in out, out
     assert "No cycles are allowed in xbridge_ros.runtime" in out, out
     assert "KEPT" in out, out  # the contract the edits do not touch (cli and rclpy) still holds
+
+
+def test_docs_architecture_names_every_layer_of_the_contract():
+    """docs/architecture.md's table and .importlinter's layers are the same list, in the
+    same order (the contract written down is the one checked)."""
+    import configparser
+    import re
+
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / ".importlinter")
+    layers = [name.strip().strip("()") for line in
+              cfg["importlinter:contract:layers"]["layers"].split("\n") if line.strip()
+              for name in re.split(r"[|:]", line)]
+    doc = (ROOT / "docs" / "architecture.md").read_text()
+    rows = re.findall(r"^\| `([a-z_]+)(?:/|\.py)`", doc, flags=re.M)
+    rows += re.findall(r"^\| `[a-z_]+/` \\\| `([a-z_]+)/`", doc, flags=re.M)
+    rows += re.findall(r"^\| `[a-z_]+\.py`, `([a-z_]+)\.py`", doc, flags=re.M)
+    assert sorted(rows) == sorted(layers), (rows, layers)
+    table = doc[doc.index("| layer (top to bottom)"):]
+    first = [min(i for i in (table.find(f"`{name}/`"), table.find(f"`{name}.py`")) if i >= 0)
+             for name in layers]
+    assert first == sorted(first), "docs/architecture.md lists the layers in another order"
