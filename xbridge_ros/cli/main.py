@@ -12,11 +12,11 @@ import argparse
 import sys
 
 from .. import __version__
-from . import demo, experiment, fit, recover, replay, simulate
+from . import benchmark, demo, experiment, fit, recover, replay, simulate
 from .errors import UserError
 
 #: The subcommand modules, in help order.
-SUBCOMMANDS = (simulate, experiment, replay, recover, demo, fit)
+SUBCOMMANDS = (simulate, experiment, replay, recover, demo, fit, benchmark)
 
 
 def build_parser() -> argparse.ArgumentParser:
