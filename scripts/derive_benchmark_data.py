@@ -182,6 +182,28 @@ def leonard2010(src: Path, commit: str) -> None:
     (OUT / "leonard2010_fig2.csv").write_text(text + "panel,curve,x,y\n" + "\n".join(rows) + "\n")
 
 
+def herzog_leonard1997(src: Path, commit: str) -> None:
+    base = "experiments/HerzogLeonard1997/"
+    forces = read_dig(src / base / "fig_HerzogLeonard1997Fig1A_forces.csv")
+    lengths = read_dig(src / base / "fig_HerzogLeonard1997Fig1A_length.csv")
+    rows = []
+    for i, (Fc, Lc) in enumerate(zip(forces, lengths)):
+        # the length curves are 4 corners: start hold, ramp start, ramp end, end hold
+        start_mm, end_mm = round(Lc[0, 1]), round(Lc[-1, 1])
+        r0, r1 = Lc[1, 0], Lc[2, 0]
+        for t, F in Fc:
+            rows.append(f"{i + 1},{start_mm},{end_mm},{r0:.4f},{r1:.4f},{t:.4f},{F:.4f}")
+    text = header(commit, [base + "fig_HerzogLeonard1997Fig1A_forces.csv",
+                           base + "fig_HerzogLeonard1997Fig1A_length.csv"],
+                  "Herzog & Leonard 1997 Fig 1A (cat soleus, full activation)",
+                  "digitized force points of the 10 isokinetic 4 mm ramps (5 shortening from "
+                  "+4 mm, 5 lengthening from -4 mm);\nramp start/end times are the corners "
+                  "of the digitized length curves (curve i of each file is trial i)")
+    (OUT / "herzog_leonard1997_fig1a.csv").write_text(
+        text + "trial,start_mm,end_mm,ramp_start_s,ramp_end_s,time_s,force_N\n"
+        + "\n".join(rows) + "\n")
+
+
 def main() -> int:
     src = Path(sys.argv[1])
     commit = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True,
@@ -189,6 +211,7 @@ def main() -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     kirsch(src, commit)
     herzog_leonard(src, commit)
+    herzog_leonard1997(src, commit)
     leonard2010(src, commit)
     for p in sorted(OUT.glob("*.csv")):
         print(f"{p.name}: {p.stat().st_size} bytes")

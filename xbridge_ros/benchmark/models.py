@@ -179,8 +179,8 @@ class CrossBridgeModel(MuscleModel):
         for j, (p, (t, _)) in enumerate(zip(protocols, grids)):
             tt = np.concatenate([t, t[-1] + dt * np.arange(1, T - len(t) + 1)])
             fa[:, j] = np.clip(p.activation(tt, dt), 0.0, 1.0)
-            L_start[j] = p.fiber_length_norm0 * L0
-            cmd[:, j] = L_start[j] + p.path_m(tt) / (n_eff * 1e-9)
+            cmd[:, j] = p.fiber_length_norm0 * L0 + p.path_m(tt) / (n_eff * 1e-9)
+            L_start[j] = cmd[0, j]  # at rest at the trial's starting path length
         batch = HalfSarcomereBatch(self.params, N, initial_length_nm=L_start)
         force = np.empty((T, N))
         length = np.empty((T, N))
@@ -202,12 +202,13 @@ class CrossBridgeModel(MuscleModel):
         out, steps = [], 0
         for p in protocols:
             t, ns = _grid(p, dt)
-            L_start = p.fiber_length_norm0 * L0
-            mtu = MuscleTendonUnit(self.params, tendon, n_eff, area_eff,
-                                   initial_hs_length_nm=L_start)
-            path0 = L_start * n_eff * 1e-9 + m.tendon_slack_length_m
+            L_rest = p.fiber_length_norm0 * L0
+            path0 = L_rest * n_eff * 1e-9 + m.tendon_slack_length_m
             a = np.clip(p.activation(t, dt), 0.0, 1.0)
             x = p.path_m(t)
+            # at rest at the trial's starting path length (tendon at slack)
+            mtu = MuscleTendonUnit(self.params, tendon, n_eff, area_eff,
+                                   initial_hs_length_nm=L_rest + x[0] / (n_eff * 1e-9))
             F = np.empty(len(t))
             Lf = np.empty(len(t))
             for k in range(len(t)):
@@ -267,8 +268,8 @@ class HillModel(MuscleModel):
             t, ns = _grid(p, dt)
             a = p.activation(t, dt)
             x = p.path_m(t)
-            lf = p.fiber_length_norm0
-            path0 = lf * lopt * ca + m.tendon_slack_length_m
+            path0 = p.fiber_length_norm0 * lopt * ca + m.tendon_slack_length_m
+            lf = p.fiber_length_norm0 + x[0] / (lopt * ca)  # at rest, tendon at slack
             F = np.empty(len(t))
             L = np.empty(len(t))
             for k in range(len(t)):

@@ -50,16 +50,19 @@ def _fmt(v) -> str:
 
 def _best(values: list, better: str) -> set[int]:
     ok = [(i, v) for i, v in enumerate(values) if v is not None and math.isfinite(v)]
-    if len(ok) < 2:
+    if len(ok) < 2 or better not in ("lower", "higher", "closer_to_one"):
         return set()
     if better == "higher":
         target = max(v for _, v in ok)
+        tol = 1e-3 * max(abs(target), 1e-12)
+        return {i for i, v in ok if abs(v - target) <= tol}
     elif better == "closer_to_one":
         target = min(abs(math.log(v)) if v > 0 else math.inf for _, v in ok)
         return {i for i, v in ok if v > 0 and abs(math.log(v)) == target}
     else:
         target = min(v for _, v in ok)
-    return {i for i, v in ok if v == target}
+    tol = 1e-3 * max(abs(target), 1e-12)
+    return {i for i, v in ok if abs(v - target) <= tol}
 
 
 def scoreboard(summary: dict) -> str:
@@ -94,7 +97,7 @@ def scoreboard(summary: dict) -> str:
             data = info.get("data")
             lines.append(f"| {k} | {info.get('split', '')} | " + " | ".join(cells)
                          + f" | {_fmt(data) if data is not None else ''} | "
-                         + f"{info.get('what', '')} |")
+                         + f"{info.get('what', '').replace('|', '/')} |")
         notes = [f"{mm}: {e['models'][mm]['note']}" for mm in models
                  if e["models"][mm].get("note")]
         if notes:

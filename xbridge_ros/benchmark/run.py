@@ -21,6 +21,18 @@ from .models import MuscleModel, model_names, resolve_model
 EXPERIMENTS: dict[str, tuple[str, str]] = {
     "kirsch1994": ("kirsch", "Kirsch, Boskov & Rymer 1994: stiffness and damping under "
                              "band-limited noise (9 cells x force levels)"),
+    "herzog_leonard2002": ("herzog_leonard", "Herzog & Leonard 2002: active lengthening "
+                                             "ramps at 3, 9, 27 mm/s, residual and passive "
+                                             "force enhancement"),
+    "force_velocity": ("force_velocity", "Herzog & Leonard 1997: isokinetic 4 mm ramps, "
+                                         "shortening and lengthening (guard)"),
+    "force_length": ("force_length", "isometric force-length, active and passive, against "
+                                     "the soleus's isometric and passive data (guard)"),
+    "short_range_stiffness": ("short_range", "Campbell & Moss 2000: short-range stiffness, "
+                                             "its loss on a second stretch and recovery "
+                                             "with rest"),
+    "leonard2010": ("leonard2010", "Leonard, Joumaa & Herzog 2010: active stretch far "
+                                   "beyond filament overlap (validation)"),
 }
 
 
