@@ -100,3 +100,111 @@ def kirsch_figures(results: dict, out: Path) -> dict:
     plt.close(fig)
     files["kirsch1994_fig3"] = str(p)
     return files
+
+
+def _save(fig, plt, out: Path, name: str) -> dict:
+    fig.tight_layout()
+    p = out / f"{name}.png"
+    fig.savefig(p, dpi=90)
+    plt.close(fig)
+    return {name: str(p)}
+
+
+def herzog_leonard_figure(name: str, results: dict, out: Path) -> dict:
+    plt = _plt()
+    speeds = sorted(next(iter(results.values()))["_curves"])
+    fig, axes = plt.subplots(len(results) + 1, len(speeds), figsize=(4.2 * len(speeds),
+                                                                     2.6 * (len(results) + 1)),
+                             squeeze=False)
+    first = next(iter(results.values()))["_curves"]
+    for j, s in enumerate(speeds):
+        c = first[s]
+        ax = axes[0][j]
+        for k, col in (("ramp_0_9", "k"), ("ramp_3_9", "0.35"), ("ramp_6_9", "0.6"),
+                       ("iso_9mm", "b"), ("iso_0mm", "c"), ("passive_0_9", "m")):
+            ax.plot(c["t_s"], c["data"][k], color=col, lw=1, label=k)
+        ax.set_title(f"data, {s:g} mm/s", fontsize=9)
+        for i, (m, r) in enumerate(results.items(), start=1):
+            c = r["_curves"][s]
+            ax = axes[i][j]
+            for k, col in (("ramp_0_9", "k"), ("iso_9mm", "b"), ("passive_0_9", "m")):
+                ax.plot(c["t_s"], c["data"][k], color=col, lw=0.8, alpha=0.35)
+                ax.plot(c["t_s"], c["model"][k], color=col, lw=1.2, ls="--")
+            ax.set_title(f"{m} (dashed) vs data, {s:g} mm/s", fontsize=9)
+    axes[0][0].legend(fontsize=6)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)", fontsize=8)
+    for row in axes:
+        row[0].set_ylabel("force (N)", fontsize=8)
+    return _save(fig, plt, out, name)
+
+
+def guard_figure(name: str, results: dict, out: Path) -> dict:
+    plt = _plt()
+    if name == "force_length":
+        fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+        for m, r in results.items():
+            c = r["curve"]
+            ax[0].plot(c["fiber_length_norm"], c["active_norm"], "o-", ms=3, label=m)
+            ax[1].plot(c["fiber_length_norm"], c["passive_norm"], "o-", ms=3, label=m)
+        ax[0].set_title("active force-length (F/F0)")
+        ax[1].set_title("passive force-length (F/F0)")
+        ax[1].set_ylim(0, 2)
+        for a in ax:
+            a.set_xlabel("fibre length (l_opt)")
+        ax[0].legend(fontsize=7)
+        return _save(fig, plt, out, name)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for i, (m, r) in enumerate(results.items()):
+        for tr in r["trials"]:
+            c = r["_curves"][tr["trial"]]
+            ax = axes[0 if tr["shortening"] else 1]
+            if i == 0:
+                ax.plot(c["data_t_s"], c["data_F_N"], "k.", ms=2)
+            ax.plot(c["t_s"], c["F_N"], lw=0.8, color=f"C{i}",
+                    label=m if tr is r["trials"][0] or tr is r["trials"][-1] else None)
+    axes[0].set_title("shortening ramps (data: dots)")
+    axes[1].set_title("lengthening ramps (data: dots)")
+    for a in axes:
+        a.set_xlabel("time (s)")
+        a.set_ylabel("force (N)")
+        a.legend(fontsize=7)
+    return _save(fig, plt, out, name)
+
+
+def short_range_figure(name: str, results: dict, out: Path) -> dict:
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for i, (m, r) in enumerate(results.items()):
+        curves = r["_curves"]
+        rest = sorted(curves)[min(1, len(curves) - 1)]
+        t, F = curves[rest]
+        axes[0].plot(t, F / max(F.max(), 1e-9), color=f"C{i}", lw=1, label=m)
+        rec = r["recovery"]
+        axes[1].plot(rec["rest_s"], rec["ratio"], "o-", color=f"C{i}", label=m)
+    axes[0].set_title("three stretches (force / its peak)")
+    axes[0].set_xlabel("time (s)")
+    axes[1].set_title("stretch 3 / stretch 1 short-range force against rest")
+    axes[1].set_xlabel("rest (s)")
+    axes[1].axhline(1.0, color="k", lw=0.5)
+    for a in axes:
+        a.legend(fontsize=7)
+    return _save(fig, plt, out, name)
+
+
+def leonard2010_figure(name: str, results: dict, out: Path) -> dict:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    d = next(iter(results.values()))["data"]
+    for i, (m, r) in enumerate(results.items()):
+        for k, ls in (("active", "-"), ("passive", "--")):
+            L, s = r["_curves"][k]
+            ax.plot(L, s, ls, color=f"C{i}", lw=1, label=f"{m} {k}")
+    for k in ("active", "passive"):
+        ax.errorbar(d[k]["length_norm"], d[k]["stress_fo"], yerr=d[k]["sd_fo"], fmt="ks")
+    ax.set_ylim(0, 8)
+    ax.set_xlabel("length (l_opt)")
+    ax.set_ylabel("stress (f_o)")
+    ax.set_title("Leonard 2010: stretch beyond overlap (squares: data)")
+    ax.legend(fontsize=6)
+    return _save(fig, plt, out, name)

@@ -3,9 +3,10 @@ enhancement it leaves (BENCHMARKS.md section 2).
 
 For each speed (3, 9, 27 mm/s; tables ``herzog_leonard2002_*mm_per_s.csv``): ramps of the
 path 0->9, 3->9 and 6->9 mm, isometric trials at 0 and 9 mm and a passive 0->9 mm stretch.
-The protocol is read off the data: each trial's path length is the measured one's start
+The protocol is read off the data: each ramp's path length is the measured one's start
 and end with the ramp at the nominal speed, timed where the measured length crosses 5 %
-and 95 % of the stretch; stimulation (excitation 1) on and off where the isometric 0 mm
+and 95 % of the stretch (the isometric trials at their nominal 0 and 9 mm: the length
+column of Fig 7B's 0 mm trial reads 9 mm, its forces are those of 0 mm); stimulation (excitation 1) on and off where the isometric 0 mm
 force crosses half its maximum (``herzog_leonard2002_keypoints.csv``). The fibre starts at
 0.96 l_opt at 0 mm (VEXAT's hand-found start, ``simulationParametersHerzogLeonard2002.csv``).
 
@@ -30,6 +31,7 @@ QUICK_SPEEDS = (9.0,)
 TRIALS = ("iso_0mm", "iso_9mm", "ramp_6_9", "ramp_3_9", "ramp_0_9", "passive_0_9")
 RAMPS = ("ramp_0_9", "ramp_3_9", "ramp_6_9")
 FIBER_LENGTH_NORM0 = 0.96
+NOMINAL_ISO_MM = {"iso_0mm": 0.0, "iso_9mm": 9.0}
 QUICK_DURATION_AFTER_OFF_S = 2.0
 
 
@@ -66,6 +68,10 @@ def protocols(speed: float, quick: bool = False) -> list[Protocol]:
         L = tab[f"{trial}_length_mm"]
         L0 = float(np.round(np.median(L[t < 0.5]) / 3.0) * 3.0)   # 0, 3, 6 or 9 mm
         L1 = float(np.round(np.median(L[t > duration - 0.5]) / 3.0) * 3.0)
+        if trial.startswith("iso_"):
+            # nominal: the length column of Fig 7B's 0 mm trial (L51) reads 9 mm while
+            # its force (22 N active, 0.4 N passive) is that of the 0 mm trials
+            L0 = L1 = NOMINAL_ISO_MM[trial]
         excite = () if trial.startswith("passive") else stim
         meta = {"trial": trial, "speed_mm_per_s": speed, "stim_on_s": kp["stim_on_s"],
                 "stim_off_s": kp["stim_off_s"], "start_mm": L0, "end_mm": L1}

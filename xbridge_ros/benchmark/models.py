@@ -141,12 +141,19 @@ class CrossBridgeModel(MuscleModel):
 
     params: HalfSarcomereParams = field(default_factory=lambda: preset("thesis"))
     source: str = "preset"
+    #: what resolve_model was given (a preset name or a params file), for Dask workers
+    argument: str = ""
 
     kind = "cross-bridge"
 
     @property
     def dt_s(self) -> float:
         return self.params.recommended_dt_s or 1e-3
+
+    @property
+    def params_source(self) -> str:
+        """What :func:`resolve_model` takes to build this model again (preset or file)."""
+        return self.argument or (self.name if self.source == "preset" else self.source)
 
     def describe(self) -> dict:
         d = super().describe()
@@ -388,7 +395,7 @@ def resolve_model(name: str, muscle: SoleusMTU = CAT_SOLEUS) -> MuscleModel:
         return MujocoModel(name=name, muscle=muscle)
     if name in preset_names():
         return CrossBridgeModel(name=name, muscle=muscle, params=preset(name),
-                                source="preset")
+                                source="preset", argument=name)
     path = Path(name)
     if path.suffix.lower() in (".yaml", ".yml", ".json") or path.exists():
         if not path.is_file():
@@ -407,6 +414,6 @@ def resolve_model(name: str, muscle: SoleusMTU = CAT_SOLEUS) -> MuscleModel:
                                  f"{type(exc).__name__}: {str(exc).splitlines()[0]}"
                                  ) from None
         return CrossBridgeModel(name=path.stem, muscle=muscle, params=params,
-                                source=str(path))
+                                source=str(path), argument=str(path.resolve()))
     raise BenchmarkError(f"unknown model {name!r}; choose a preset "
                          f"({', '.join(preset_names())}), hill, mujoco, or a params file")

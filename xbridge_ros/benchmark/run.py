@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import BenchmarkError
-from .models import MuscleModel, model_names, resolve_model
+from .models import CrossBridgeModel, MuscleModel, model_names, resolve_model
 
 #: name -> (module, one-line description)
 EXPERIMENTS: dict[str, tuple[str, str]] = {
@@ -73,8 +73,10 @@ def run_experiment(name: str, model: MuscleModel, quick: bool = False,
     return result
 
 
-def _task(exp: str, model_name: str, quick: bool, elastic: bool) -> tuple[dict, dict]:
-    model = resolve_model(model_name)
+def _task(exp: str, model_arg: str, key: str, quick: bool, elastic: bool
+          ) -> tuple[dict, dict]:
+    model = resolve_model(model_arg)
+    model.name = key
     return run_experiment(exp, model, quick, elastic), model.describe()
 
 
@@ -89,7 +91,12 @@ def run_benchmark(experiments: list[str] | None, models: list[str], out_dir: str
     exps = check_experiments(experiments)
     if not models:
         raise BenchmarkError("no --model given")
-    resolved = {m: resolve_model(m) for m in dict.fromkeys(models)}  # fail early, one line
+    resolved: dict[str, MuscleModel] = {}
+    for arg in dict.fromkeys(models):  # resolve all first: a bad one fails early, one line
+        model = resolve_model(arg)
+        key = model.name if model.name not in resolved else arg  # a params file: its stem
+        model.name = key
+        resolved[key] = model
     summary: dict = {
         "benchmark": "xbridge benchmark", "quick": bool(quick),
         "tendon": "elastic" if elastic_tendon else "rigid",
@@ -98,8 +105,10 @@ def run_benchmark(experiments: list[str] | None, models: list[str], out_dir: str
     t0 = time.perf_counter()
     pairs = [(e, m) for e in exps for m in resolved]
     if client is not None:
-        futures = {pair: client.submit(_task, pair[0], pair[1], quick, elastic_tendon,
-                                       pure=False) for pair in pairs}
+        args = {key: (m.params_source if isinstance(m, CrossBridgeModel) else key)
+                for key, m in resolved.items()}
+        futures = {pair: client.submit(_task, pair[0], args[pair[1]], pair[1], quick,
+                                       elastic_tendon, pure=False) for pair in pairs}
         results = {}
         for pair, fut in futures.items():
             results[pair], desc = fut.result()

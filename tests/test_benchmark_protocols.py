@@ -1,0 +1,102 @@
+"""Each benchmark experiment's protocol against its description (BENCHMARKS.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from xbridge_ros.benchmark import force_velocity, herzog_leonard, leonard2010, short_range
+from xbridge_ros.benchmark.muscle import CAT_SOLEUS
+from xbridge_ros.benchmark.protocols import (
+    TAU_ACTIVATION_S,
+    TAU_DEACTIVATION_S,
+    activation_series,
+    ramp_protocol,
+)
+
+
+@pytest.mark.parametrize("speed", [3.0, 9.0, 27.0])
+def test_herzog_leonard_ramps_follow_the_measured_lengths(speed):
+    protos = {p.meta["trial"]: p for p in herzog_leonard.protocols(speed)}
+    assert set(protos) == set(herzog_leonard.TRIALS)
+    tab = herzog_leonard.trace_table(speed)
+    kp = herzog_leonard.keypoints()[speed]
+    for trial, (a, b) in (("ramp_0_9", (0, 9)), ("ramp_3_9", (3, 9)), ("ramp_6_9", (6, 9))):
+        p = protos[trial]
+        r0, r1 = p.meta["ramp_start_s"], p.meta["ramp_end_s"]
+        assert r1 - r0 == pytest.approx((b - a) / speed)  # the nominal speed
+        assert p.path_m(np.array([0.0, r0, r1, p.duration_s])) * 1e3 == pytest.approx(
+            [a, a, b, b])
+        assert p.velocity_m_per_s(np.array([0.5 * (r0 + r1)]))[0] == pytest.approx(
+            speed * 1e-3)
+        # the model's path follows the measured length within 0.3 mm over the trial
+        t = tab["time_s"][tab["time_s"] <= p.duration_s]
+        L = tab[f"{trial}_length_mm"][: len(t)]
+        assert np.max(np.abs(p.path_m(t) * 1e3 - L)) < 0.5
+        assert p.stim == ((kp["stim_on_s"], kp["stim_off_s"], 1.0),)
+        assert kp["stim_on_s"] < r0 < r1 < kp["stim_off_s"]
+    assert protos["passive_0_9"].stim == ()
+    for iso, mm in (("iso_0mm", 0.0), ("iso_9mm", 9.0)):
+        assert np.allclose(protos[iso].path_m(np.linspace(0, 10, 50)) * 1e3, mm)
+    assert protos["ramp_0_9"].fiber_length_norm0 == 0.96
+
+
+def test_herzog_leonard_key_points_are_the_documented_ones():
+    kp = herzog_leonard.keypoints()
+    # BENCHMARKS.md: peak force 34.6 / 36.6 / 37.4 N at 3 / 9 / 27 mm/s
+    assert [round(kp[s]["peak_force_N"], 1) for s in (3.0, 9.0, 27.0)] == [34.6, 36.6, 37.4]
+    assert all(3.0 < kp[s]["rfe_N"] < 4.0 for s in kp)
+    assert herzog_leonard.split_of(9.0) == "fit"
+    assert herzog_leonard.split_of(3.0) == herzog_leonard.split_of(27.0) == "validation"
+
+
+def test_force_velocity_ramps():
+    trials = force_velocity.trials()
+    assert len(trials) == 10
+    protos = [force_velocity.protocol(t) for t in trials]
+    short = [p for p in protos if p.meta["shortening"]]
+    assert len(short) == 5
+    for p, t in zip(protos, trials):
+        assert abs(t["end_mm"] - t["start_mm"]) == 4.0 and t["end_mm"] == 0.0
+        assert p.path_m(np.array([t["ramp_end_s"] + 0.01]))[0] == pytest.approx(0.0)
+        assert p.stim[0][0] == force_velocity.STIM_ON_S
+    speeds = sorted(p.meta["speed_mm_per_s"] for p in short)
+    assert speeds[0] == pytest.approx(2.57, abs=0.05) and speeds[-1] > 20
+
+
+def test_short_range_protocol_is_three_triangles():
+    lopt = CAT_SOLEUS.optimal_fiber_length_m * CAT_SOLEUS.cos_alpha
+    p = short_range.protocol(2.0, lopt)
+    s1, s2, s3 = p.meta["stretch_starts_s"]
+    up = p.meta["up_s"]
+    assert up == pytest.approx(0.6)  # 6 % l_opt at 0.1 l_opt/s
+    assert s2 == pytest.approx(s1 + 2 * up) and s3 == pytest.approx(s2 + 2 * up + 2.0,
+                                                                    abs=1e-5)
+    for s in (s1, s2, s3):
+        x = p.path_m(np.array([s, s + up, s + 2 * up])) / lopt
+        assert x == pytest.approx([0.0, 0.06, 0.0], abs=1e-4)
+    assert p.hold_activation == 0.5 and p.settle_s == 1.0
+
+
+def test_leonard2010_protocol_and_data():
+    d = leonard2010.data_points()
+    assert d["active"]["length_norm"] == pytest.approx(3.38, abs=0.01)
+    assert d["active"]["stress_fo"] == pytest.approx(5.1, abs=0.05)
+    assert d["passive"]["length_norm"] == pytest.approx(2.86, abs=0.01)
+    assert d["passive"]["stress_fo"] == pytest.approx(1.3, abs=0.02)
+
+
+def test_activation_dynamics_time_constants():
+    dt = 1e-4
+    u = np.r_[np.ones(int(0.3 / dt)), np.zeros(int(0.3 / dt))]
+    a = activation_series(u, dt)
+    k = int(round(TAU_ACTIVATION_S / dt)) - 1
+    assert a[k] == pytest.approx(1 - np.exp(-1), abs=1e-3)
+    j = int(0.3 / dt) + int(round(TAU_DEACTIVATION_S / dt)) - 1
+    assert a[j] == pytest.approx(np.exp(-1) * a[int(0.3 / dt) - 1], abs=1e-3)
+    assert np.all((a >= 0) & (a <= 1))
+
+
+def test_ramp_protocol_rejects_a_bad_speed():
+    with pytest.raises(ValueError, match="speed_m_per_s"):
+        ramp_protocol("x", 0.0, 1e-3, 0.1, 0.0, 1.0)
