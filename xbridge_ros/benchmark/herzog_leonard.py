@@ -6,9 +6,10 @@ path 0->9, 3->9 and 6->9 mm, isometric trials at 0 and 9 mm and a passive 0->9 m
 The protocol is read off the data: each ramp's path length is the measured one's start
 and end with the ramp at the nominal speed, timed where the measured length crosses 5 %
 and 95 % of the stretch (the isometric trials at their nominal 0 and 9 mm: the length
-column of Fig 7B's 0 mm trial reads 9 mm, its forces are those of 0 mm); stimulation (excitation 1) on and off where the isometric 0 mm
-force crosses half its maximum (``herzog_leonard2002_keypoints.csv``). The fibre starts at
-0.96 l_opt at 0 mm (VEXAT's hand-found start, ``simulationParametersHerzogLeonard2002.csv``).
+column of Fig 7B's 0 mm trial reads 9 mm, its forces are those of 0 mm); stimulation
+(excitation 1) on and off where the isometric 0 mm force crosses half its maximum
+(``herzog_leonard2002_keypoints.csv``). The fibre starts at 0.96 l_opt at 0 mm (VEXAT's
+hand-found start, ``simulationParametersHerzogLeonard2002.csv``).
 
 Scores per speed: force RMSE (N) of the three ramp trials in the windows ramp, ramp end to
 stimulation off, and after stimulation off; of the isometric trials; and the errors of

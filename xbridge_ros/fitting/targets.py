@@ -68,7 +68,7 @@ from .spec import number
 
 #: Fewest data points a target may have.
 MIN_POINTS = 3
-KINDS = ("force_length", "force_velocity", "timeseries", "recording")
+KINDS = ("force_length", "force_velocity", "timeseries", "recording", "benchmark")
 
 
 @dataclass
@@ -275,13 +275,16 @@ def parse_target(where: str, data: Any, base_dir: Path) -> Target:
     kind = data.get("kind")
     if kind not in KINDS:
         raise FitError(f"{where}: kind={kind!r} is not one of {', '.join(KINDS)}")
-    name = data.get("name", f"{kind}")
+    name = data.get("name", f"{kind}_{data.get('experiment')}" if kind == "benchmark"
+                    else f"{kind}")
     if not isinstance(name, str) or not name:
         raise FitError(f"{where}: name must be a non-empty string")
     weight = number(f"{where}.weight", data.get("weight", 1.0), positive=True)
     where = f"{where} ({name})"
     if kind in ("force_length", "force_velocity"):
         return _parse_curve(where, kind, name, weight, data)
+    if kind == "benchmark":
+        return _parse_benchmark(where, name, weight, data)
     return _parse_series(where, kind, name, weight, data, base_dir)
 
 
@@ -493,3 +496,42 @@ def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path) 
                         scale=_scale(where, d, F[keep]), x_label="time (s)",
                         y_label="stress (N m^-2)", step_f_act=fa, step_cmd_nm=cmd,
                         read_rows=rows, options=opts)
+
+
+# ------------------------------------------------------------------- benchmark
+@dataclass
+class BenchmarkTarget(Target):
+    """A benchmark experiment's cells (:mod:`xbridge_ros.benchmark.fit_target`)."""
+
+    cells: Any = None
+    dt_s: float = 0.0
+
+    def protocol(self, dt_s: float, base: HalfSarcomereParams) -> Protocol:
+        self.dt_s = dt_s
+        fa, cmd, L = self.cells.protocol(dt_s, base.optimal_length_nm)
+        return Protocol(fa, cmd, L)
+
+    def model_values(self, force: np.ndarray) -> np.ndarray:
+        return self.cells.values(force, self.dt_s)
+
+
+def _parse_benchmark(where: str, name: str, weight: float, d: dict) -> Target:
+    """``{kind: benchmark, experiment: kirsch1994, cells: fit[, allow_validation: true]}``:
+    residuals log(K/K_data), log(B/B_data) (Kirsch) or (F - F_data) / F0 (Herzog &
+    Leonard); validation cells are refused unless allow_validation is true."""
+    from ..benchmark import BenchmarkError
+    from ..benchmark.fit_target import build
+
+    _allowed(where, d, ("experiment", "cells", "allow_validation"))
+    allow = d.get("allow_validation", False)
+    if not isinstance(allow, bool):
+        raise FitError(f"{where}: allow_validation must be true or false")
+    try:
+        cells = build(d.get("experiment"), d.get("cells", "fit"), allow)
+    except BenchmarkError as exc:
+        raise FitError(f"{where}: {exc}") from None
+    n = cells.n_points
+    return BenchmarkTarget(name=name, kind="benchmark", weight=weight, x=np.arange(n),
+                           data=np.zeros(n), scale=number(f"{where}.scale",
+                                                          d.get("scale", 1.0), True),
+                           x_label="point", y_label="residual", cells=cells)
