@@ -147,7 +147,7 @@ def herzog_leonard(src: Path, commit: str) -> None:
         ramp_end = t[np.argmax(Lr > 9.0 - 0.05 * 9.0)]
         ramp_start = ramp_end - 0.95 * 9.0 / speed
         before = (t > off - 0.3) & (t <= off - 0.1)
-        after = (t > off + 1.0) & (t <= off + 1.5)
+        after = t > t[-1] - 1.0  # the trial's last second
         f_off = F["ramp_0_9"][before].mean()
         f_iso = F["iso_9mm"][before].mean()
         pfe = F["ramp_0_9"][after].mean() - F["passive_0_9"][after].mean()
@@ -158,8 +158,8 @@ def herzog_leonard(src: Path, commit: str) -> None:
                   "key points of the 0->9 mm trials computed by scripts/derive_benchmark_data.py "
                   "from the 100 Hz traces:\nstimulation on/off: the isometric 0 mm force crosses "
                   "half its maximum; ramp end: path length reaches 8.55 mm;\nforce at "
-                  "stimulation off: mean over 0.3-0.1 s before; passive: mean over 1.0-1.5 s "
-                  "after; "
+                  "stimulation off: mean over 0.3-0.1 s before; passive: mean over the "
+                  "trial's last second; "
                   "RFE = ramp - isometric 9 mm;\nPFE = ramp trial - passive trial after "
                   "deactivation")
     (OUT / "herzog_leonard2002_keypoints.csv").write_text(

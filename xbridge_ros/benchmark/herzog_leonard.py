@@ -15,7 +15,7 @@ Scores per speed: force RMSE (N) of the three ramp trials in the windows ramp, r
 stimulation off, and after stimulation off; of the isometric trials; and the errors of
 peak force, residual force enhancement (RFE: ramp 0->9 minus isometric 9 mm at
 stimulation off) and passive force enhancement (PFE: the 0->9 ramp minus the passive
-stretch 1.0-1.5 s after stimulation off) against the key points. 9 mm/s is ``fit``; 3
+stretch over the trial's last second) against the data. 9 mm/s is ``fit``; 3
 and 27 mm/s are ``validation``.
 """
 
@@ -33,6 +33,7 @@ TRIALS = ("iso_0mm", "iso_9mm", "ramp_6_9", "ramp_3_9", "ramp_0_9", "passive_0_9
 RAMPS = ("ramp_0_9", "ramp_3_9", "ramp_6_9")
 FIBER_LENGTH_NORM0 = 0.96
 NOMINAL_ISO_MM = {"iso_0mm": 0.0, "iso_9mm": 9.0}
+PFE_WINDOW_S = 1.0
 QUICK_DURATION_AFTER_OFF_S = 2.0
 
 
@@ -145,12 +146,15 @@ def run(model: MuscleModel, quick: bool = False, elastic_tendon: bool = False) -
         res["force_at_stim_off_N"] = f_off
         res["isometric_9mm_force_N"] = f_iso
         res["rfe_N"] = f_off - f_iso
-        res["pfe_N"] = (_mean_window(tm, Fm, off + 1.0, off + 1.5)
+        w0, w1 = T_end - PFE_WINDOW_S, T_end  # the trial's last second
+        res["pfe_N"] = (_mean_window(tm, Fm, w0, w1)
                         - _mean_window(mine["passive_0_9"][1].t_s,
-                                       mine["passive_0_9"][1].force_N, off + 1.0, off + 1.5))
-        for k in ("peak_force_N", "force_at_stim_off_N", "isometric_9mm_force_N", "rfe_N",
-                  "pfe_N"):
+                                       mine["passive_0_9"][1].force_N, w0, w1))
+        for k in ("peak_force_N", "force_at_stim_off_N", "isometric_9mm_force_N", "rfe_N"):
             res[f"data_{k}"] = kp[k]
+        # the data's PFE over the same window (the trial may be shortened by --quick)
+        res["data_pfe_N"] = (_mean_window(td, data_F["ramp_0_9"], w0, w1)
+                             - _mean_window(td, data_F["passive_0_9"], w0, w1))
         per_speed.append(res)
     for split in ("fit", "validation"):
         rs = [r for r in per_speed if r["split"] == split]

@@ -25,13 +25,19 @@ All forces are along the path (fibre force times cos(pennation)), N.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..core.force_control import solve_increasing
 from ..core.hill import (
+    B_ACTIVE,
+    D_FORCE_VELOCITY,
+    K_PE,
+    MIN_NORM_FIBER_LENGTH,
     HillMuscle,
     active_force_length_multiplier,
     force_velocity_multiplier,
@@ -288,30 +294,46 @@ class HillModel(MuscleModel):
             out.append(Trace(t[s], F[s], L[s], x[s], a[s]))
         return out, steps
 
+    def fiber_force_scalar_N(self, lf: float, v: float, a: float) -> float:
+        """:meth:`fiber_force_N` of one state in plain floats (the elastic tendon's inner
+        loop; the same curves of core/hill.py, a test checks they agree)."""
+        h = self.hill
+        lf = max(lf, 1e-3)
+        x = (lf - 1.0) / h.active_force_width_scale + 1.0
+        fl = 0.0
+        for b1, b2, b3, b4 in B_ACTIVE:
+            d = b3 + b4 * x
+            if d != 0.0:
+                fl += b1 * math.exp(-0.5 * (x - b2) ** 2 / (d * d))
+        d1, d2, d3, d4 = D_FORCE_VELOCITY
+        fv = d1 * math.asinh(d2 * (v / h.v_max_L0_per_s) + d3) + d4
+        fpe = 0.0
+        if h.passive:
+            e0 = h.passive_strain_at_one_norm_force
+            off = math.exp(K_PE * (MIN_NORM_FIBER_LENGTH - 1.0) / e0)
+            fpe = max(0.0, (math.exp(K_PE * (lf - 1.0) / e0) - off) / (math.exp(K_PE) - off))
+        return self.muscle.max_isometric_force_N * (a * fl * fv + fpe)
+
     def _balance(self, lf_prev: float, path: float, a: float, dt: float,
                  tendon: TendonParams) -> float:
         """Fibre length (l_opt) balancing fibre and tendon force over one step (bisection
         on R(lf) = fibre force - tendon force, which rises with lf)."""
         m = self.muscle
         lopt, ca = m.optimal_fiber_length_m, m.cos_alpha
+        a = float(a)
+        force = self.fiber_force_scalar_N
 
         def R(lf: float) -> float:
-            v = (lf - lf_prev) / dt
-            Ff = float(self.fiber_force_N(np.array(lf), np.array(v), np.array(a))) * ca
-            return Ff - tendon.force_N(path - lf * lopt * ca)
+            return force(lf, (lf - lf_prev) / dt, a) * ca - tendon.force_N(path - lf * lopt
+                                                                          * ca)
 
-        lo, hi = lf_prev - 0.02, lf_prev + 0.02
-        while R(lo) > 0:
-            lo -= 0.05
-        while R(hi) < 0:
-            hi += 0.05
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            if R(mid) > 0:
-                hi = mid
-            else:
-                lo = mid
-        return 0.5 * (lo + hi)
+        # increasing in lf: bracket from lf_prev, then Illinois (core.force_control)
+        r0 = R(lf_prev)
+        h = 1e-6
+        slope = max((R(lf_prev + h) - r0) / h, 1e-6)
+        res = solve_increasing(R, lf_prev - r0 / slope, slope, 1e-3, 3.0,
+                               tol=1e-9 * m.max_isometric_force_N)
+        return float(res.x)
 
 
 # ------------------------------------------------------------------ MuJoCo
