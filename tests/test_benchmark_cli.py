@@ -60,7 +60,7 @@ def test_quick_run_of_every_experiment_and_model(tmp_path, capsys):
     assert "| score | split | thesis | skeletal_fast | hill | mujoco |" in md
     assert "**" in md
     for f in summary["files"].values():
-        assert Path(f).is_file()
+        assert (out / f).is_file()
     for m in names:
         c = summary["models"][m]["cost"]
         assert c["steps_per_s"] > 0 and c["wall_s_per_simulated_s"] > 0

@@ -134,6 +134,15 @@ def _log_err(cells_: list[dict], key: str) -> float | None:
     return float(np.exp(np.median(v)))
 
 
+def _spread(cells_: list[dict], q: str) -> float | None:
+    """1 + the median relative scatter of the data points about their line at the cells."""
+    unit = "N_per_mm" if q == "K" else "N_s_per_mm"
+    v = [c[f"data_{q}_spread_{unit}"] / c[f"data_{q}_{unit}"] for c in cells_
+         if c[f"data_{q}_spread_{unit}"] is not None and c[f"data_{q}_{unit}"]
+         and c[f"data_{q}_{unit}"] > 0]
+    return 1.0 + float(np.median(v)) if v else None
+
+
 def _scores(cells_: list[dict], spectra: dict) -> dict:
     s: dict = {}
     for split in ("fit", "validation"):
@@ -142,10 +151,13 @@ def _scores(cells_: list[dict], spectra: dict) -> dict:
             continue
         s[f"K_factor_{split}"] = {
             "value": _log_err(cs, "K_over_data"), "split": split, "better": "lower",
-            "unit": "x", "what": "median factor between model and data K (1 = exact)"}
+            "unit": "x", "data": _spread(cs, "K"),
+            "what": "median factor between model and data K (1 = exact; data column: "
+                    "1 + the data's median relative scatter about its line)"}
         s[f"B_factor_{split}"] = {
             "value": _log_err(cs, "B_over_data"), "split": split, "better": "lower",
-            "unit": "x", "what": "median factor between model and data B (1 = exact)"}
+            "unit": "x", "data": _spread(cs, "B"),
+            "what": "median factor between model and data B (1 = exact; data column as K)"}
         vafs = [c["vaf"] for c in cs if np.isfinite(c["vaf"])]
         s[f"vaf_{split}"] = {"value": float(np.mean(vafs)) if vafs else None, "split": split,
                              "better": "higher", "unit": "",

@@ -123,6 +123,7 @@ def write_report(summary: dict, out: Path, figures: bool = True) -> dict:
         from . import figures as figs
 
         files.update(figs.write_figures(summary, out))
+    files = {k: Path(v).name for k, v in files.items()}  # relative to out
     summary["files"] = files
     (out / SUMMARY_NAME).write_text(json.dumps(jsonable(summary), indent=1) + "\n")
     (out / SCOREBOARD_NAME).write_text(scoreboard(summary))

@@ -79,5 +79,7 @@ def run(args: argparse.Namespace) -> int:
                 close()
     except BenchmarkError as exc:
         raise UserError(str(exc)) from None
-    print(f"wrote {', '.join(summary['files'].values())}")
+    from pathlib import Path
+
+    print(f"wrote {', '.join(str(Path(args.out) / f) for f in summary['files'].values())}")
     return 0

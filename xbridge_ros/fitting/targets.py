@@ -45,6 +45,12 @@ Kinds (YAML ``kind:``; lengths nm, time s, stress N m^-2, velocity L0/s, + = sho
     target (as stress; divided by the tick's area where one was set). The recording's
     ``dt_s`` must equal the spec's.
 
+``benchmark``
+    Cells of a benchmark experiment (``experiment: kirsch1994 | herzog_leonard2002``,
+    ``cells: fit | all | [...]``, ``allow_validation``; see
+    :mod:`xbridge_ros.benchmark.fit_target`); validation cells are refused unless
+    ``allow_validation: true``.
+
 Every target has ``name`` (default its kind and index), ``weight`` (default 1) and
 ``scale`` (the unit of its residuals; default 1 for normalised curves, else the largest
 |force| of the data). Residual i of a target is sqrt(weight / m) (model_i - data_i) /
