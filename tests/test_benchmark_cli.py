@@ -115,3 +115,13 @@ def test_data_table_missing_a_column(capsys, tmp_path, monkeypatch):
     one_line_error(capsys, ["benchmark", "kirsch1994", "--quick", "--model", "hill",
                             "--out", str(tmp_path / "o"), "--no-figures"],
                    "data table kirsch1994_stiffness.csv: missing column 'K_N_per_mm'")
+
+
+def test_a_scheduler_that_does_not_answer_is_one_line():
+    pytest.importorskip("distributed")
+    from xbridge_ros.benchmark import BenchmarkError
+    from xbridge_ros.benchmark.distributed import connect
+
+    with pytest.raises(BenchmarkError, match="does not answer") as exc:
+        connect("tcp://127.0.0.1:9", timeout_s=0.5)
+    assert "\n" not in str(exc.value)
