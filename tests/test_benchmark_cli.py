@@ -125,3 +125,32 @@ def test_a_scheduler_that_does_not_answer_is_one_line():
     with pytest.raises(BenchmarkError, match="does not answer") as exc:
         connect("tcp://127.0.0.1:9", timeout_s=0.5)
     assert "\n" not in str(exc.value)
+
+
+class _Done:
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
+class _InlineClient:
+    """A stand-in for a dask Client: runs each submitted task at once (the tasks must be
+    self-contained: model resolved by name or file on the worker)."""
+
+    def submit(self, fn, *args, pure=True):
+        return _Done(fn(*args))
+
+
+def test_spreading_over_a_client_gives_the_same_scores():
+    from xbridge_ros.benchmark.run import run_benchmark
+
+    models = ["hill", str(PARAMS)]
+    a = run_benchmark(["force_length"], models, quick=True)
+    b = run_benchmark(["force_length"], models, quick=True, client=_InlineClient())
+    for m in ("hill", "skeletal_fast_params"):
+        sa = a["experiments"]["force_length"]["models"][m]["scores"]
+        sb = b["experiments"]["force_length"]["models"][m]["scores"]
+        assert {k: v["value"] for k, v in sa.items()} == {k: v["value"] for k, v in sb.items()}
+    assert list(b["models"]) == ["hill", "skeletal_fast_params"]
