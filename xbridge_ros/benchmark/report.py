@@ -74,7 +74,8 @@ def scoreboard(summary: dict) -> str:
              f"{summary['tendon']} tendon). Machine: {m['cpus']} CPUs, load average "
              f"{_fmt(m['load_average_start'][0])} at the start, "
              f"{_fmt(m['load_average_end'][0])} at the end; wall time "
-             f"{summary['wall_s']:.0f} s. Scores marked *fit* come from data a preset may "
+             f"{summary['wall_s']:.0f} s (after {summary.get('startup_s', 0.0):.0f} s of "
+             "imports and kernel loading). Scores marked *fit* come from data a preset may "
              "be fitted to; *validation* scores never enter a fit (BENCHMARKS.md). "
              "Best of each row in bold.", ""]
     for exp, e in summary["experiments"].items():

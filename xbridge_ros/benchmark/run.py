@@ -73,8 +73,23 @@ def run_experiment(name: str, model: MuscleModel, quick: bool = False,
     return result
 
 
+def warm_up() -> float:
+    """Import what the experiments use (scipy's signal, interpolate and optimize; the
+    model's compiled kernels) before anything is timed; returns its wall time, s."""
+    t0 = time.perf_counter()
+    import scipy.interpolate  # noqa: F401
+    import scipy.optimize  # noqa: F401
+    import scipy.signal  # noqa: F401
+
+    from ..core.model import resolve_backend
+
+    resolve_backend("auto")
+    return time.perf_counter() - t0
+
+
 def _task(exp: str, model_arg: str, key: str, quick: bool, elastic: bool
           ) -> tuple[dict, dict]:
+    warm_up()
     model = resolve_model(model_arg)
     model.name = key
     return run_experiment(exp, model, quick, elastic), model.describe()
@@ -102,6 +117,7 @@ def run_benchmark(experiments: list[str] | None, models: list[str], out_dir: str
         "tendon": "elastic" if elastic_tendon else "rigid",
         "machine": {"cpus": os.cpu_count(), "load_average_start": list(os.getloadavg())},
         "models": {}, "experiments": {}}
+    summary["startup_s"] = warm_up()  # imports and kernel load: not any model's cost
     t0 = time.perf_counter()
     pairs = [(e, m) for e in exps for m in resolved]
     if client is not None:
