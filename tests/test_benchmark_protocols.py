@@ -79,6 +79,12 @@ def test_short_range_protocol_is_three_triangles():
 
 
 def test_leonard2010_protocol_and_data():
+    lopt = CAT_SOLEUS.optimal_fiber_length_m * CAT_SOLEUS.cos_alpha
+    active, passive = leonard2010.protocols(lopt)
+    assert active.hold_activation == 1.0 and passive.hold_activation == 0.0
+    r0, r1 = active.meta["ramp_start_s"], active.meta["ramp_end_s"]
+    assert (r1 - r0) == pytest.approx(2.4 / 0.045)  # l_opt -> 3.4 l_opt at 0.045 l_opt/s
+    assert active.path_m(np.array([r1]))[0] / lopt == pytest.approx(2.4)
     d = leonard2010.data_points()
     assert d["active"]["length_norm"] == pytest.approx(3.38, abs=0.01)
     assert d["active"]["stress_fo"] == pytest.approx(5.1, abs=0.05)

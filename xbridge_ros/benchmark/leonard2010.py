@@ -41,14 +41,19 @@ def data_points() -> dict:
     return out
 
 
+def protocols(lopt_m: float, quick: bool = False) -> list:
+    """The active and the passive stretch (path = fibre along the path, lopt_m long)."""
+    v = QUICK_SPEED_NORM_PER_S if quick else SPEED_NORM_PER_S
+    dur = (END_NORM - 1.0) / v + 0.5
+    return [ramp_protocol(f"leonard2010_{'active' if a else 'passive'}", 0.0,
+                          (END_NORM - 1.0) * lopt_m, 0.5, v * lopt_m, dur, hold_activation=a,
+                          settle_s=1.0) for a in (1.0, 0.0)]
+
+
 def run(model: MuscleModel, quick: bool = False, elastic_tendon: bool = False) -> dict:
     d = data_points()
     lopt = model.muscle.optimal_fiber_length_m * model.muscle.cos_alpha
-    v = QUICK_SPEED_NORM_PER_S if quick else SPEED_NORM_PER_S
-    dur = (END_NORM - 1.0) / v + 0.5
-    protos = [ramp_protocol(f"leonard2010_{'active' if a else 'passive'}", 0.0,
-                            (END_NORM - 1.0) * lopt, 0.5, v * lopt, dur, hold_activation=a,
-                            settle_s=1.0) for a in (1.0, 0.0)]
+    protos = protocols(lopt, quick)
     traces = model.simulate(protos, False)
     F0 = model.muscle.max_isometric_force_N * model.muscle.cos_alpha
     res, curves = {}, {}
