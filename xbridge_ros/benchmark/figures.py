@@ -70,7 +70,7 @@ def kirsch_figures(results: dict, out: Path) -> dict:
                      "force (line: data fit, band: its residual SD)")
         fig.tight_layout()
         p = out / f"kirsch1994_{key}.png"
-        fig.savefig(p, dpi=90)
+        fig.savefig(p, dpi=80)
         plt.close(fig)
         files[f"kirsch1994_{key}"] = str(p)
     from .kirsch import FIG3_FORCE_N, fig3_data
@@ -102,10 +102,10 @@ def kirsch_figures(results: dict, out: Path) -> dict:
     return files
 
 
-def _save(fig, plt, out: Path, name: str) -> dict:
+def _save(fig, plt, out: Path, name: str, dpi: int = 90) -> dict:
     fig.tight_layout()
     p = out / f"{name}.png"
-    fig.savefig(p, dpi=90)
+    fig.savefig(p, dpi=dpi)
     plt.close(fig)
     return {name: str(p)}
 
@@ -136,7 +136,7 @@ def herzog_leonard_figure(name: str, results: dict, out: Path) -> dict:
         ax.set_xlabel("time (s)", fontsize=8)
     for row in axes:
         row[0].set_ylabel("force (N)", fontsize=8)
-    return _save(fig, plt, out, name)
+    return _save(fig, plt, out, name, dpi=60)
 
 
 def guard_figure(name: str, results: dict, out: Path) -> dict:
@@ -163,8 +163,9 @@ def guard_figure(name: str, results: dict, out: Path) -> dict:
                 ax.plot(c["data_t_s"], c["data_F_N"], "k.", ms=2)
             ax.plot(c["t_s"], c["F_N"], lw=0.8, color=f"C{i}",
                     label=m if tr is r["trials"][0] or tr is r["trials"][-1] else None)
-    axes[0].set_title("shortening ramps (data: dots)")
-    axes[1].set_title("lengthening ramps (data: dots)")
+    axes[0].set_title("HL1997 shortening ramps (data: dots; that muscle was about 2x "
+                      "stronger: scores are normalised)", fontsize=8)
+    axes[1].set_title("HL1997 lengthening ramps (data: dots)", fontsize=8)
     for a in axes:
         a.set_xlabel("time (s)")
         a.set_ylabel("force (N)")
