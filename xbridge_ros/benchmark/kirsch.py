@@ -152,12 +152,22 @@ def _scores(cells_: list[dict], spectra: dict) -> dict:
         s[f"K_factor_{split}"] = {
             "value": _log_err(cs, "K_over_data"), "split": split, "better": "lower",
             "unit": "x", "data": _spread(cs, "K"),
-            "what": "median factor between model and data K (1 = exact; data column: "
-                    "1 + the data's median relative scatter about its line)"}
+            "what": "median factor between model and data K, either way (1 = exact; data "
+                    "column: 1 + the data's median relative scatter about its line)"}
         s[f"B_factor_{split}"] = {
             "value": _log_err(cs, "B_over_data"), "split": split, "better": "lower",
             "unit": "x", "data": _spread(cs, "B"),
-            "what": "median factor between model and data B (1 = exact; data column as K)"}
+            "what": "median factor between model and data B, either way (1 = exact; data "
+                    "column as K)"}
+        for q in ("K", "B"):
+            r = [c[f"{q}_over_data"] for c in cs if c[f"{q}_over_data"] is not None
+                 and np.isfinite(c[f"{q}_over_data"])]
+            s[f"{q}_ratio_{split}"] = {
+                "value": float(np.median(r)) if r else None, "split": split,
+                "better": "none", "unit": "x", "data": 1.0,
+                "what": f"median model / data {q} (above 1: too "
+                        + ("stiff, below: too soft)" if q == "K"
+                           else "much damping, below: too little)")}
         vafs = [c["vaf"] for c in cs if np.isfinite(c["vaf"])]
         s[f"vaf_{split}"] = {"value": float(np.mean(vafs)) if vafs else None, "split": split,
                              "better": "higher", "unit": "",
