@@ -178,13 +178,19 @@ class Hopper:
         self._mj.mj_forward(self.model, self.data)
 
     # ------------------------------------------------------------------ state
-    def reset(self) -> None:
-        """Back to the initial state: at rest, leg at q = 0, floor at its MJCF height."""
+    def reset(self, initial_height_m: float | None = None) -> None:
+        """Back to the initial state: at rest, leg at q = 0, floor at its MJCF height.
+
+        ``initial_height_m`` (m): the torso height for this reset only (None: the one
+        given at construction)."""
         mj = self._mj
         mj.mj_resetData(self.model, self.data)
-        if self._initial_height_m is not None:
+        z = self._initial_height_m if initial_height_m is None else initial_height_m
+        if z is not None:
+            if not math.isfinite(z):
+                raise ParameterError(f"initial height {z!r} m must be finite")
             z0 = float(self.model.body_pos[self._torso, 2])
-            self.data.qpos[self._qz] = float(self._initial_height_m) - z0
+            self.data.qpos[self._qz] = float(z) - z0
         self.data.ctrl[:] = 0.0
         mj.mj_forward(self.model, self.data)
 
@@ -210,6 +216,37 @@ class Hopper:
                          ground_force_N=fn, ground_height_m=ground,
                          mtu_length_m=self.mtu_length_m,
                          mtu_velocity_m_per_s=self.mtu_velocity_m_per_s)
+
+    def readings(self, ground_force: bool = True) -> tuple:
+        """The fields of :meth:`state` as a plain tuple, in its order (the same numbers,
+        without building the dataclass; for the batched loop, :mod:`.batch`).
+
+        ``ground_force=False`` skips the contact-force evaluation (``mj_contactForce``)
+        and gives ``ground_force_N`` as NaN; everything else is unchanged.
+        """
+        d, m = self.data, self.model
+        ground = float(d.mocap_pos[self._mocap, 2])
+        foot_z = float(d.geom_xpos[self._foot_geom, 2])
+        radius = float(m.geom_size[self._foot_geom, 0])
+        fn = 0.0 if ground_force else math.nan
+        contact = False
+        ncon = d.ncon
+        if ncon:
+            con = d.contact
+            g1, g2 = con.geom1, con.geom2
+            foot, floor = self._foot_geom, self._floor_geom
+            for i in range(ncon):
+                a, b = int(g1[i]), int(g2[i])
+                if (a == foot and b == floor) or (a == floor and b == foot):
+                    contact = True
+                    if ground_force:
+                        self._mj.mj_contactForce(m, d, i, self._force)
+                        fn += float(self._force[0])
+        mtu = self._ids["mtu"]
+        return (float(d.time), float(d.xpos[self._torso, 2]), float(d.qvel[self._vz]),
+                float(d.qpos[self._ql]), float(d.qvel[self._vl]), foot_z - radius - ground,
+                contact, fn, ground, self.mtu_rest_length_m + float(d.ten_length[mtu]),
+                float(d.ten_velocity[mtu]))
 
     def step(self, muscle_force_N: float, n_substeps: int = 1) -> None:
         """Apply the muscle tension (N) and advance ``n_substeps`` physics steps.
