@@ -86,7 +86,10 @@ setup(
             "ros-ament-index-python",
             "ros-geometry-msgs",
         ],
-        "body": ["mujoco>=3.1"],
+        # the hopper body; gymnasium for its environment XbridgeHopper-v0 (docs/gym.md)
+        "body": ["mujoco>=3.1", "gymnasium>=1.0,<2"],
+        # optional: the short training example of docs/gym.md (brings torch, large)
+        "rl": ["stable-baselines3>=2.3"],
         "fast": ["numba>=0.59"],
         # optional: xbridge simulate reads/writes *.parquet (much faster than CSV)
         "parquet": ["pyarrow>=14"],

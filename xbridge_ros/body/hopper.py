@@ -135,6 +135,7 @@ class Hopper:
             raise BodyModelError(f"body model {path}: geom 'floor' must sit on a mocap body "
                                  f"(<body mocap=\"true\">) so that its height can move")
         self.data = mujoco.MjData(m)
+        self._views: tuple | None = None
         self._initial_height_m = initial_height_m
         self._force = np.zeros(6)
         self.reset()
@@ -224,29 +225,39 @@ class Hopper:
         ``ground_force=False`` skips the contact-force evaluation (``mj_contactForce``)
         and gives ``ground_force_N`` as NaN; everything else is unchanged.
         """
-        d, m = self.data, self.model
-        ground = float(d.mocap_pos[self._mocap, 2])
-        foot_z = float(d.geom_xpos[self._foot_geom, 2])
-        radius = float(m.geom_size[self._foot_geom, 0])
+        v = self._views
+        if v is None:
+            v = self._views = self._make_views()
+        mocap_pos, geom_xpos, xpos, qpos, qvel, ten_length, ten_velocity = v
+        d = self.data
+        ground = float(mocap_pos[self._mocap, 2])
+        foot_z = float(geom_xpos[self._foot_geom, 2])
         fn = 0.0 if ground_force else math.nan
         contact = False
         ncon = d.ncon
         if ncon:
             con = d.contact
-            g1, g2 = con.geom1, con.geom2
+            g1, g2 = con.geom1.tolist(), con.geom2.tolist()
             foot, floor = self._foot_geom, self._floor_geom
             for i in range(ncon):
-                a, b = int(g1[i]), int(g2[i])
+                a, b = g1[i], g2[i]
                 if (a == foot and b == floor) or (a == floor and b == foot):
                     contact = True
                     if ground_force:
-                        self._mj.mj_contactForce(m, d, i, self._force)
+                        self._mj.mj_contactForce(self.model, d, i, self._force)
                         fn += float(self._force[0])
         mtu = self._ids["mtu"]
-        return (float(d.time), float(d.xpos[self._torso, 2]), float(d.qvel[self._vz]),
-                float(d.qpos[self._ql]), float(d.qvel[self._vl]), foot_z - radius - ground,
-                contact, fn, ground, self.mtu_rest_length_m + float(d.ten_length[mtu]),
-                float(d.ten_velocity[mtu]))
+        return (float(d.time), float(xpos[self._torso, 2]), float(qvel[self._vz]),
+                float(qpos[self._ql]), float(qvel[self._vl]),
+                foot_z - self._foot_radius - ground, contact, fn, ground,
+                self.mtu_rest_length_m + float(ten_length[mtu]), float(ten_velocity[mtu]))
+
+    def _make_views(self) -> tuple:
+        """The MjData arrays readings() reads (views: MuJoCo keeps their memory)."""
+        d = self.data
+        self._foot_radius = float(self.model.geom_size[self._foot_geom, 0])
+        return (d.mocap_pos, d.geom_xpos, d.xpos, d.qpos, d.qvel, d.ten_length,
+                d.ten_velocity)
 
     def step(self, muscle_force_N: float, n_substeps: int = 1) -> None:
         """Apply the muscle tension (N) and advance ``n_substeps`` physics steps.
