@@ -120,6 +120,19 @@ def test_external_activation_and_record_off_same_dynamics():
         assert np.isnan(rb[7])
     assert np.array_equal(a.muscle_out["force"], b.muscle_out["force"])
     assert a.result(1)["activation"][0] == 0.9
+    # the closed loop (reflex, a floor step) without the record: the same motion
+    cfgs = _configs(0.4)
+    c = HopperBatch(3, cfgs, record=False)
+    c.run()
+    recs = run_offline_batch(3, cfgs)
+    for i in range(3):
+        st = c.readings[i]
+        last = {k: v[-1] for k, v in recs[i].items()}
+        assert c.k[i] == recs[i]["time_s"].size
+        # the record's last row is the state before the last step: compare the outputs
+        assert c.muscle_out["force"][i] == last["force_N"]
+        assert c.muscle_out["ia_rate_spikes_per_s"][i] == last["ia_rate_spikes_per_s"]
+        assert st[8] == last["ground_height_m"]
 
 
 def test_bad_input():

@@ -86,8 +86,10 @@ class HillMTUBatch:
         idx = cell_indices(cells, self.n)
         self._settled.reset(idx)
         sel = slice(None) if idx is None else idx
+        last = {k: v.copy() for k, v in self._last.items()}  # run_held's arrays stay as given
         for k, v in self._rest.items():
-            self._last[k][sel] = v[sel]
+            last[k][sel] = v[sel]
+        self._last = last
 
     def run_held(self, dt_s: float, n_steps: int, activation: Any, mtu_length_m: Any,
                  mtu_velocity_m_per_s: Any) -> dict[str, np.ndarray]:
@@ -116,7 +118,7 @@ class HillMTUBatch:
                "ia_rate_spikes_per_s": np.array(sp.ia_rate_spikes_per_s, dtype=float),
                "ii_rate_spikes_per_s": np.array(sp.ii_rate_spikes_per_s, dtype=float)}
         self._last = out
-        return {k: x.copy() for k, x in out.items()}
+        return dict(out)
 
 
 class _CrossbridgeBatch:
@@ -150,9 +152,10 @@ class HopperBatch:
         model_path: MJCF (default: the shipped hopper).
         backend: cross-bridge model backend.
         record: keep one row of :data:`.loop.RECORD_FIELDS` per hopper and step
-            (:meth:`result`); False: keep none and skip the contact-force evaluation
-            that only the record's ``ground_force_N`` needs (faster; the dynamics are
-            the same).
+            (:meth:`result`); False: keep none, and skip what only the record's
+            ``ground_force_N`` needs (MuJoCo's acceleration stage after each step and
+            the contact-force evaluation: ``Hopper.step(forces=False)``); faster, the
+            motion the same bit for bit.
 
     Attributes after each step (arrays (N,)): :attr:`readings` (the bodies' state,
     :meth:`.hopper.Hopper.readings` rows), :attr:`muscle_out` (the muscles' last
@@ -284,7 +287,7 @@ class HopperBatch:
                 self.rows[i].append((self.k[i] * dt, float(a[i]), st[9], st[10], Fl[i],
                                      ial[i], ff[i], dia[i], st[1], st[2], st[3], st[5],
                                      float(st[6]), st[7], st[8]))
-            self.hoppers[i].step(Fl[i], nsub)
+            self.hoppers[i].step(Fl[i], nsub, record)
             reads[i] = self._read[i](record)
             self.reflexes[i].push_ia(ial[i])
             self.k[i] += 1

@@ -259,18 +259,27 @@ class Hopper:
         return (d.mocap_pos, d.geom_xpos, d.xpos, d.qpos, d.qvel, d.ten_length,
                 d.ten_velocity)
 
-    def step(self, muscle_force_N: float, n_substeps: int = 1) -> None:
+    def step(self, muscle_force_N: float, n_substeps: int = 1, forces: bool = True) -> None:
         """Apply the muscle tension (N) and advance ``n_substeps`` physics steps.
 
         Afterwards the derived quantities (positions of bodies, tendon length, contacts)
         are recomputed for the new state (``mj_forward``): ``mj_step`` leaves those of the
-        state it started from.
+        state it started from. ``forces=False`` recomputes only the position and velocity
+        stages (``mj_fwdPosition``, ``mj_fwdVelocity``: positions, tendon length and
+        velocity, contacts; not the accelerations and contact forces, so no ground
+        force): the motion is the same bit for bit, since ``mj_step`` recomputes every
+        stage from the state itself and ``mj_forward`` changes none of the state.
         """
         F = float(muscle_force_N)
         if not math.isfinite(F):
             raise ParameterError(f"muscle force {muscle_force_N!r} N is not finite")
-        self.data.ctrl[self._ids["muscle"]] = -F
+        m, d, mj = self.model, self.data, self._mj
+        d.ctrl[self._ids["muscle"]] = -F
         n = int(n_substeps)
         if n > 0:  # mj_step repeated n times in C (nstep), as n calls
-            self._mj.mj_step(self.model, self.data, n)
-        self._mj.mj_forward(self.model, self.data)
+            mj.mj_step(m, d, n)
+        if forces:
+            mj.mj_forward(m, d)
+        else:
+            mj.mj_fwdPosition(m, d)
+            mj.mj_fwdVelocity(m, d)

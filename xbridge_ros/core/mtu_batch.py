@@ -195,8 +195,10 @@ class RigidMTUBatch:
         if self._settled is not None:
             self._settled.reset(idx)
         sel = slice(None) if idx is None else idx
+        last = {k: v.copy() for k, v in self._last.items()}  # run_held's arrays stay as given
         for k, v in self._rest_outputs.items():
-            self._last[k][sel] = v[sel]
+            last[k][sel] = v[sel]
+        self._last = last
 
     # ------------------------------------------------------------------- step
     def run_held(self, dt_s: float, n_steps: int, activation: Any, mtu_length_m: Any,
@@ -204,7 +206,8 @@ class RigidMTUBatch:
         """``n_steps`` model steps of dt_s (s) of every cell with its commands held:
         activation (0..1) and MTU length (m), scalars or arrays (N,); fusimotor drives
         0..1. Returns the last step's outputs as arrays (N,) keyed by
-        :attr:`output_names` (the driver's ``run_held`` outputs of the same names).
+        :attr:`output_names` (the driver's ``run_held`` outputs of the same names; new
+        arrays every call, which the batch does not change afterwards).
         Invalid input raises :class:`ModelInputError` naming the first bad cell, before
         any step."""
         n = int(n_steps)
@@ -229,5 +232,5 @@ class RigidMTUBatch:
             out["ia_rate_spikes_per_s"] = np.array(sp.ia_rate_spikes_per_s, dtype=float)
             out["ii_rate_spikes_per_s"] = np.array(sp.ii_rate_spikes_per_s, dtype=float)
         self._last = out
-        return {k: v.copy() for k, v in out.items()}
+        return dict(out)
 
