@@ -126,3 +126,29 @@ def test_bad_settings():
         ge.XbridgeHopperEnv(render_mode="human")
     with pytest.raises(ParameterError, match="num_envs"):
         ge.XbridgeHopperVectorEnv(0)
+
+
+def test_vector_env_in_worker_processes_equals_one_process():
+    kw = dict(episode_s=0.03, frame_skip=10)  # 3 env steps per episode
+    one = ge.XbridgeHopperVectorEnv(3, **kw)
+    two = ge.XbridgeHopperVectorEnv(3, processes=2, **kw)
+    try:
+        with pytest.raises(ParameterError, match="worker processes"):
+            _ = two.batch
+        o1, _ = one.reset(seed=11)
+        o2, _ = two.reset(seed=11)
+        assert np.array_equal(o1, o2)
+        rng = np.random.default_rng(1)
+        for _ in range(8):  # through two episode ends
+            a = rng.uniform(-0.2, 1.2, (3, 1)).astype(np.float32)
+            r1, r2 = one.step(a), two.step(a)
+            for x, y in zip(r1[:4], r2[:4]):
+                assert np.array_equal(x, y)
+            assert np.array_equal(r1[4]["clipped"], r2[4]["clipped"])
+        with pytest.raises(ge.ActionError, match="not finite"):
+            two.step(np.array([[0.5], [np.nan], [0.5]]))
+    finally:
+        two.close()
+    assert two._workers.procs == []
+    with pytest.raises(ParameterError, match="processes"):
+        ge.XbridgeHopperVectorEnv(2, processes=3)

@@ -88,6 +88,30 @@ def _observation_space() -> spaces.Box:
     return spaces.Box(low, high, dtype=np.float64)
 
 
+
+def _actions(action: Any, n: int, out_of_range: str) -> tuple[np.ndarray, np.ndarray]:
+    """The activations (n,) of an action of n values, and which were clipped; a NaN,
+    an infinity, a wrong size, or (``out_of_range="error"``) a value outside [0, 1]
+    raises :class:`ActionError`."""
+    try:
+        a = np.array(action, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ActionError(f"action {action!r} is not a number") from None
+    if a.size != n:
+        raise ActionError(f"action has {a.size} values, need {n} (one activation per "
+                          f"hopper)")
+    if not np.all(np.isfinite(a)):
+        i = int(np.argmax(~np.isfinite(a)))
+        raise ActionError(f"action {a[i]!r} (hopper {i}) is not finite; an activation "
+                          f"is a number in [0, 1]")
+    out = (a < 0.0) | (a > 1.0)
+    if np.any(out) and out_of_range == "error":
+        i = int(np.argmax(out))
+        raise ActionError(f"action {a[i]!r} (hopper {i}) is outside [0, 1] "
+                          f"(out_of_range='error')")
+    return np.clip(a, 0.0, 1.0), out
+
+
 class _Task:
     """What the single and the vector env share: settings, a HopperBatch, observations,
     rewards, actions."""
@@ -122,23 +146,7 @@ class _Task:
 
     def actions(self, action: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The activations (n,) of an action (n, 1) or (1,), and which were clipped."""
-        try:
-            a = np.asarray(action, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            raise ActionError(f"action {action!r} is not a number") from None
-        if a.size != n:
-            raise ActionError(f"action has {a.size} values, need {n} (one activation per "
-                              f"hopper)")
-        if not np.all(np.isfinite(a)):
-            i = int(np.argmax(~np.isfinite(a)))
-            raise ActionError(f"action {a[i]!r} (hopper {i}) is not finite; an activation "
-                              f"is a number in [0, 1]")
-        out = (a < 0.0) | (a > 1.0)
-        if np.any(out) and self.out_of_range == "error":
-            i = int(np.argmax(out))
-            raise ActionError(f"action {a[i]!r} (hopper {i}) is outside [0, 1] "
-                              f"(out_of_range='error')")
-        return np.clip(a, 0.0, 1.0), out
+        return _actions(action, n, self.out_of_range)
 
     def height(self, rng: np.random.Generator, options: dict[str, Any] | None) -> float:
         if options and "initial_height_m" in options:
@@ -250,11 +258,31 @@ class XbridgeHopperEnv(gymnasium.Env):
         return (task.observations()[0], float(task.rewards(a)[0]), False, trunc, info)
 
 
+
+def _without(actions: Any, again: np.ndarray, n: int) -> Any:
+    """The actions with those of the sub-envs in ``again`` (being reset: they take none,
+    next-step autoreset) set to 0."""
+    if not again.size:
+        return actions
+    try:
+        acts = np.array(actions, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        return actions  # _actions says what is wrong
+    if acts.size == n:
+        acts[again] = 0.0
+    return acts
+
+
 class XbridgeHopperVectorEnv(VectorEnv):
     """N hoppers of ``XbridgeHopper-v0`` as one batch (next-step autoreset).
 
     Args:
         num_envs: number of hoppers (>= 1).
+        processes: 1 (default): the N hoppers in this process, one batch; P > 1: P worker
+            processes (spawned), each with one batch of about N / P hoppers, stepped at
+            the same time (CPython runs one batch's Python on one core: this uses P
+            cores). The same numbers bit for bit as one process; :attr:`batch` is then
+            not available. Call :meth:`close` to end the workers.
     """ + _DOC_ARGS
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -264,16 +292,30 @@ class XbridgeHopperVectorEnv(VectorEnv):
                  height_noise_m: float = 0.02, effort_weight: float = 0.5,
                  out_of_range: str = "clip", hopper_muscle: HopperMuscle | None = None,
                  model_path: str | None = None, backend: str = "auto",
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, processes: int = 1) -> None:
         if render_mode is not None:
             raise ParameterError(f"render_mode={render_mode!r}: this environment does not "
                                  f"render (None only)")
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ParameterError(f"num_envs={num_envs!r} must be a whole number >= 1")
+        if isinstance(processes, bool) or not isinstance(processes, int) \
+                or not 1 <= processes <= num_envs:
+            raise ParameterError(f"processes={processes!r} must be a whole number in "
+                                 f"1..num_envs ({num_envs})")
         self.num_envs = num_envs
-        self._task = _Task(num_envs, muscle, frame_skip, episode_s, initial_height_m,
-                           height_noise_m, effort_weight, out_of_range, hopper_muscle,
-                           model_path, backend)
+        self._out_of_range = out_of_range
+        self._workers: _Workers | None = None
+        self._task: _Task | None = None
+        kw = dict(muscle=muscle, frame_skip=frame_skip, episode_s=episode_s,
+                  initial_height_m=initial_height_m, height_noise_m=height_noise_m,
+                  effort_weight=effort_weight, out_of_range=out_of_range,
+                  hopper_muscle=hopper_muscle, model_path=model_path, backend=backend)
+        if processes > 1:
+            self._workers = _Workers(num_envs, processes, kw)
+        else:
+            self._task = _Task(num_envs, muscle, frame_skip, episode_s, initial_height_m,
+                               height_noise_m, effort_weight, out_of_range, hopper_muscle,
+                               model_path, backend)
         self.single_observation_space = _observation_space()
         self.single_action_space = spaces.Box(0.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = spaces.Box(
@@ -287,7 +329,10 @@ class XbridgeHopperVectorEnv(VectorEnv):
 
     @property
     def batch(self) -> HopperBatch:
-        """The :class:`.batch.HopperBatch` of the N hoppers (read it)."""
+        """The :class:`.batch.HopperBatch` of the N hoppers (read it; one process only)."""
+        if self._task is None:
+            raise ParameterError("batch: the hoppers live in worker processes "
+                                 "(processes > 1)")
         return self._task.batch
 
     def reset(self, *, seed: int | list[int | None] | None = None,
@@ -302,6 +347,11 @@ class XbridgeHopperVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != n:
                 raise ParameterError(f"seed: {len(seeds)} seeds for {n} environments")
+        if self._workers is not None:
+            obs = self._workers.reset(seeds, options)
+            self._autoreset[:] = False
+            self._started = True
+            return obs, {}
         for i, s in enumerate(seeds):
             if s is not None:
                 self._rngs[i] = seeding.np_random(s)[0]
@@ -318,11 +368,15 @@ class XbridgeHopperVectorEnv(VectorEnv):
         task = self._task
         n = self.num_envs
         again = np.flatnonzero(self._autoreset)
-        acts = np.asarray(actions, dtype=np.float64).reshape(-1) if again.size else actions
-        if again.size:  # the sub-envs being reset take no action (next-step autoreset)
-            acts = acts.copy()
-            acts[again] = 0.0
-        a, clipped = task.actions(acts, n)
+        if self._workers is not None:
+            # validated and clipped here (an error raises before any worker moves)
+            a, clipped = _actions(_without(actions, again, n), n, self._out_of_range)
+            obs, rewards, trunc, _ = self._workers.step(a)
+            clipped[again] = False
+            self._autoreset = trunc.copy()
+            return (obs, rewards, np.zeros(n, dtype=bool), trunc,
+                    {"activation": a, "clipped": clipped})
+        a, clipped = task.actions(_without(actions, again, n), n)
         task.advance(a)
         rewards = task.rewards(a)
         trunc = task.truncated()
@@ -335,6 +389,110 @@ class XbridgeHopperVectorEnv(VectorEnv):
         self._autoreset = trunc.copy()
         info = {"activation": a, "clipped": clipped}
         return task.observations(), rewards, np.zeros(n, dtype=bool), trunc, info
+
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """End the worker processes (processes > 1)."""
+        if self._workers is not None:
+            self._workers.close()
+
+
+def _worker_main(conn: Any, num_envs: int, kwargs: dict[str, Any]) -> None:
+    """A worker of :class:`_Workers`: one XbridgeHopperVectorEnv (one process) of its
+    sub-envs, driven over a pipe: ("reset", (seeds, options)), ("step", actions),
+    ("close", None); answers ("ok", result) or ("error", exception)."""
+    try:
+        env = XbridgeHopperVectorEnv(num_envs, **kwargs)
+    except Exception as exc:  # settings refused: the parent raises it
+        conn.send(("error", exc))
+        return
+    conn.send(("ok", None))
+    while True:
+        cmd, arg = conn.recv()
+        try:
+            if cmd == "close":
+                conn.send(("ok", None))
+                return
+            if cmd == "reset":
+                res: Any = env.reset(seed=arg[0], options=arg[1])[0]
+            else:
+                obs, rew, _, trunc, info = env.step(arg)
+                res = (obs, rew, trunc, info["clipped"])
+            conn.send(("ok", res))
+        except Exception as exc:
+            conn.send(("error", exc))
+
+
+class _Workers:
+    """P spawned processes, each an XbridgeHopperVectorEnv of a contiguous group of the
+    sub-envs; every call goes to all of them at once, then the answers are gathered."""
+
+    def __init__(self, num_envs: int, processes: int, kwargs: dict[str, Any]) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")
+        sizes = [num_envs // processes + (1 if i < num_envs % processes else 0)
+                 for i in range(processes)]
+        self.bounds = np.cumsum([0] + sizes)
+        self.conns: list[Any] = []
+        self.procs: list[Any] = []
+        for k in sizes:
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=_worker_main, args=(child, k, kwargs), daemon=True)
+            p.start()
+            child.close()
+            self.conns.append(parent)
+            self.procs.append(p)
+        try:
+            self._gather()
+        except BaseException:
+            self.close()
+            raise
+
+    def _gather(self) -> list[Any]:
+        out, err = [], None
+        for c in self.conns:
+            try:
+                status, res = c.recv()
+            except EOFError:
+                status, res = "error", ParameterError("a worker process of the vector "
+                                                      "environment ended")
+            if status == "error" and err is None:
+                err = res
+            out.append(res)
+        if err is not None:
+            raise err
+        return out
+
+    def _parts(self, x: Any) -> list[Any]:
+        b = self.bounds
+        return [x[b[i]:b[i + 1]] for i in range(len(self.conns))]
+
+    def reset(self, seeds: list[int | None], options: dict[str, Any] | None) -> np.ndarray:
+        for c, s in zip(self.conns, self._parts(seeds)):
+            c.send(("reset", (list(s), options)))
+        return np.concatenate(self._gather(), axis=0)
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        acts = np.asarray(actions, dtype=np.float64).reshape(-1, 1)
+        for c, a in zip(self.conns, self._parts(acts)):
+            c.send(("step", a))
+        parts = self._gather()
+        return tuple(np.concatenate([p[j] for p in parts]) for j in range(4))  # type: ignore
+
+    def close(self) -> None:
+        for c, p in zip(self.conns, self.procs):
+            try:
+                if p.is_alive():
+                    c.send(("close", None))
+                    c.recv()
+            except (EOFError, OSError, BrokenPipeError):
+                pass
+            p.join(timeout=10)
+            if p.is_alive():
+                p.terminate()
+            c.close()
+        self.conns, self.procs = [], []
 
 
 def _register() -> None:
