@@ -8,7 +8,7 @@ one :class:`HopperBatch` of N hoppers without the record (``record=False``). Agg
 real-time factor = N x simulated time / wall time. Baseline in the same process: the
 single offline loop (:func:`xbridge_ros.body.loop.run_offline`, one hopper, with its
 record), the 9.6x of issue 26 on an idle machine. Also per loop step and hopper: the
-muscle's share (the batch's one model call for the fibres and one for the spindles) and
+muscle's share (the batch's one kernel call for the fibres and their spindles) and
 the rest (MuJoCo, the bodies' readings, the reflexes); the Hill muscle at N = 16; and
 the Gymnasium vector environment at N = 16 (env steps of 10 loop steps) in one process
 and in two worker processes (``processes=2``); and N = 16 on

@@ -166,3 +166,22 @@ def test_non_finite_force_stops_with_the_hopper_named():
     with pytest.raises(LoopError, match="hopper 1: the muscle returned a non-finite force"):
         b.step()
     assert b.k == [0, 0]
+
+
+def test_rigid_mtu_batch_refused_block_changes_nothing():
+    # a spindle whose intrafusal length goes below 0 when the fibre is short: the block
+    # is refused with the spindle's one-line error, and neither fibres nor spindles move
+    from xbridge_ros.core.spindle import SpindleParams
+
+    hm = load_hopper_muscle()
+    cfg = hm.driver_config().replace(spindle_params=SpindleParams(length_gain=4.0),
+                                     spindle_settle_s=0.1)
+    b = RigidMTUBatch(cfg, 2)
+    b.run_held(1e-4, 10, [0.0, 0.0], hm.rest_mtu_length_m)
+    fib, sp = b.fibres.get_state(), b.spindles.get_state()
+    short = 700e-9 * hm.n_half_sarcomeres_in_series  # hs at its 815 nm minimum: -220 nm
+    with pytest.raises(ModelInputError, match="intrafusal"):
+        b.run_held(1e-4, 10, [0.0, 0.0], [hm.rest_mtu_length_m, short])
+    for key in ("n", "hs_length_nm"):
+        assert np.array_equal(b.fibres.get_state()[key], fib[key])
+        assert np.array_equal(b.spindles.get_state()["fibers"][key], sp["fibers"][key])

@@ -3,8 +3,8 @@
 :class:`HopperBatch` runs the loop of :mod:`.loop` (the same coupling rule, step by step)
 for N bodies at once: N MuJoCo bodies (one :class:`~.hopper.Hopper` each: N ``MjData``,
 each stepped with ``mj_step`` as the single loop steps it) and one muscle object for all
-N, so one loop step makes one model call for the N fibres and one for the N spindles,
-whatever N (numba: one kernel call each):
+N, so one loop step makes, whatever N, one kernel call for the N fibres and their
+spindles (numba; numpy: one model call for the fibres, one for the spindles):
 
 * ``muscle="crossbridge"``: :class:`xbridge_ros.core.mtu_batch.RigidMTUBatch`, N copies
   of :func:`.muscles.crossbridge_driver` (rigid tendon, spindle);

@@ -5,8 +5,10 @@ runs with ``DriverConfig(mode="mtu", tendon=None, activation="direct", spindle=.
 (the hopper's muscle, :mod:`xbridge_ros.body.muscles`), in one object: the N fibres are
 one :class:`~xbridge_ros.core.model.HalfSarcomereBatch` and the N spindles one
 :class:`~xbridge_ros.core.spindle.SpindleBatch`, so a block of held steps
-(:meth:`RigidMTUBatch.run_held`) is one model call for all N fibres and one for all N
-spindles (with numba: one kernel call each), whatever N.
+(:meth:`RigidMTUBatch.run_held`) is, whatever N, one kernel call for all N fibres and
+spindles with numba (:func:`xbridge_ros.core.mtu_kernels.rigid_mtu_spindle_held`, which
+calls the fibres' and the spindles' kernels in turn), and one model call for the fibres
+and one for the spindles with numpy.
 
 Numerics: the same as N drivers, bit for bit (tests/test_batch_hopper.py). Per cell, the
 MTU length L (m) maps to the half-sarcomere command ``L * 1e9 / n_hs`` (nm), as
@@ -32,7 +34,7 @@ from . import validation as check
 from .driver import DriverConfig
 from .model import HalfSarcomereBatch, ModelInputError
 from .params import ParameterError
-from .spindle import Spindle, SpindleBatch
+from .spindle import Spindle, SpindleBatch, _Rows
 
 __all__ = ["BATCH_OUTPUTS", "RigidMTUBatch", "SettledSpindles"]
 
@@ -143,6 +145,13 @@ class RigidMTUBatch:
             self._settled = SettledSpindles(config.spindle_params, self.n, self._L_init,
                                             float(config.spindle_settle_s))
             self.spindles = self._settled.batch
+        # numba and a spindle: one kernel call per block (core.mtu_kernels)
+        self._fused: Any = None
+        if self.spindles is not None and self.fibres.backend == "numba" \
+                and self.spindles.fibers.backend == "numba":
+            from .mtu_kernels import rigid_mtu_spindle_held
+
+            self._fused = rigid_mtu_spindle_held
         self._rest_outputs = self._outputs_at_rest()
         self._last = {k: v.copy() for k, v in self._rest_outputs.items()}
 
@@ -201,6 +210,36 @@ class RigidMTUBatch:
         self._last = last
 
     # ------------------------------------------------------------------- step
+    def _run_fused(self, dt: float, n: int, fa: np.ndarray, cmd: np.ndarray, gd: Any,
+                   gs: Any) -> dict[str, np.ndarray] | None:
+        """The block as one kernel call (numba, with a spindle): the outputs, or None
+        when the call refused it (nothing changed; the two-call path then runs it or
+        raises the validating path's error)."""
+        fib, sp = self.fibres, self.spindles
+        f_act_s = sp._fusimotor_activation(gd, gs)  # validates the drives
+        impl, simpl = fib._impl, sp._fibers._impl
+        N = self.n
+        out_f = np.empty((n, N, impl._kern.N_OUT))
+        out_s = np.empty((n, 2 * N, impl._kern.N_OUT))
+        aff = np.empty((5, N))
+        st = self._fused(impl.S, impl.constants(dt), fa, cmd, out_f, simpl.S,
+                         simpl.constants(dt), f_act_s, sp._Lref, sp._gain, sp._yank_gain(dt),
+                         dt, sp._F_prev, sp._yank_f, sp._afferent_k, out_s, aff)
+        if st != -1:
+            return None
+        fib._book_held(dt, n, out_f[n - 1])
+        rows = out_s[n - 1]
+        sp._fibers._book_held(dt, n, rows)
+        sp._last = sp._outputs(_Rows(sp._fibers.time_s, rows[:, 0], rows[:, 5],
+                                     rows[:, 6] != 0), sp._yank_f, aff, False)
+        last = out_f[n - 1]
+        stress = last[:, 0]
+        L = last[:, 5]
+        return {"force": stress * self._area, "stress_N_per_m2": stress, "hs_length_nm": L,
+                "fiber_length_m": L * self._to_m, "bound_fraction": last[:, 3],
+                "f_act": fa, "slack": L != cmd, "ia_rate_spikes_per_s": aff[3].copy(),
+                "ii_rate_spikes_per_s": aff[4].copy()}
+
     def run_held(self, dt_s: float, n_steps: int, activation: Any, mtu_length_m: Any,
                  gamma_dynamic: Any = 0.0, gamma_static: Any = 0.0) -> dict[str, np.ndarray]:
         """``n_steps`` model steps of dt_s (s) of every cell with its commands held:
@@ -219,6 +258,24 @@ class RigidMTUBatch:
         Lm = check.vector(mtu_length_m, "mtu_length_m", self.n, what="MTUs")
         check.check_lengths(Lm, "mtu_length_m", unit="m")
         cmd = Lm * 1e9 / self._n_hs  # as MuscleTendonUnit.run_held, per cell
+        if self._fused is not None:
+            out = self._run_fused(dt, n, fa, cmd, gamma_dynamic, gamma_static)
+            if out is not None:
+                self._last = out
+                return dict(out)
+            # refused (nothing changed): the two calls below raise the validating path's
+            # error; the fibres are put back then, so nothing changes here either
+            saved = self.fibres.get_state()
+            try:
+                return self._run_two(dt, n, fa, cmd, gamma_dynamic, gamma_static)
+            except BaseException:
+                self.fibres.set_state(saved)
+                raise
+        return self._run_two(dt, n, fa, cmd, gamma_dynamic, gamma_static)
+
+    def _run_two(self, dt: float, n: int, fa: np.ndarray, cmd: np.ndarray, gamma_dynamic: Any,
+                 gamma_static: Any) -> dict[str, np.ndarray]:
+        """The block as a model call for the fibres, then one for the spindles."""
         res = self.fibres._run_held(dt, fa, cmd, n)
         last = res[n - 1]
         stress = last[:, 0].copy()
