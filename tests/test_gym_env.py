@@ -124,6 +124,12 @@ def test_bad_settings():
         ge.XbridgeHopperEnv(out_of_range="wrap")
     with pytest.raises(ParameterError, match="render_mode"):
         ge.XbridgeHopperEnv(render_mode="human")
+    with pytest.raises(ParameterError, match="height_noise_m"):
+        ge.XbridgeHopperEnv(initial_height_m=0.1, height_noise_m=0.2)
+    with pytest.raises(ParameterError, match="episode_s"):
+        ge.XbridgeHopperEnv(episode_s=0.0)
+    with pytest.raises(ParameterError, match="initial_height_m"):
+        ge.XbridgeHopperEnv().reset(options={"initial_height_m": -1.0})
     with pytest.raises(ParameterError, match="num_envs"):
         ge.XbridgeHopperVectorEnv(0)
 

@@ -131,6 +131,9 @@ class _Task:
                     or v < 0 or (lo is not None and v <= lo):
                 raise ParameterError(f"{name}={v!r} must be a finite number "
                                      f"{'> 0' if lo is not None else '>= 0'}")
+        if height_noise_m >= initial_height_m:
+            raise ParameterError(f"height_noise_m={height_noise_m!r} must be below "
+                                 f"initial_height_m={initial_height_m!r} m")
         if out_of_range not in _OUT_OF_RANGE:
             raise ParameterError(f"out_of_range={out_of_range!r} is not 'clip' or 'error'")
         self.frame_skip = frame_skip
