@@ -136,6 +136,8 @@ class Hopper:
                                  f"(<body mocap=\"true\">) so that its height can move")
         self.data = mujoco.MjData(m)
         self._views: tuple | None = None
+        # step(forces=False) splits the first physics step (mj_step2 ... mj_step1): Euler
+        self._split = int(m.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_EULER)
         self._initial_height_m = initial_height_m
         self._force = np.zeros(6)
         self.reset()
@@ -264,11 +266,15 @@ class Hopper:
 
         Afterwards the derived quantities (positions of bodies, tendon length, contacts)
         are recomputed for the new state (``mj_forward``): ``mj_step`` leaves those of the
-        state it started from. ``forces=False`` recomputes only the position and velocity
-        stages (``mj_fwdPosition``, ``mj_fwdVelocity``: positions, tendon length and
-        velocity, contacts; not the accelerations and contact forces, so no ground
-        force): the motion is the same bit for bit, since ``mj_step`` recomputes every
-        stage from the state itself and ``mj_forward`` changes none of the state.
+        state it started from. ``forces=False`` computes only the position and velocity
+        stages of the new state (positions, tendon length and velocity, contacts; not the
+        accelerations and contact forces, so no ground force), and reuses them for the
+        next step: the first physics step is ``mj_step2`` (the stages ``mj_step1`` left, or
+        ``mj_forward`` after a reset or a floor move), then ``mj_step`` for the others,
+        then ``mj_step1`` for the new state. The motion is the same bit for bit
+        (``mj_forward`` changes none of the state, and with the Euler integrator
+        ``mj_step1`` + ``mj_step2`` is ``mj_step``; tests/test_batch_hopper.py). With
+        another integrator than Euler: ``mj_step``, then the two stages.
         """
         F = float(muscle_force_N)
         if not math.isfinite(F):
@@ -276,10 +282,21 @@ class Hopper:
         m, d, mj = self.model, self.data, self._mj
         d.ctrl[self._ids["muscle"]] = -F
         n = int(n_substeps)
-        if n > 0:  # mj_step repeated n times in C (nstep), as n calls
-            mj.mj_step(m, d, n)
         if forces:
+            if n > 0:  # mj_step repeated n times in C (nstep), as n calls
+                mj.mj_step(m, d, n)
             mj.mj_forward(m, d)
+        elif n > 0 and self._split:
+            # the first step's position and velocity stages are those every method here
+            # leaves computed for the present state (mj_forward, or mj_step1 below): its
+            # second half (mj_step2) completes it as mj_step would (Euler: mj_step1 +
+            # mj_step2 is mj_step); mj_step1 then computes the new state's stages
+            mj.mj_step2(m, d)
+            if n > 1:
+                mj.mj_step(m, d, n - 1)
+            mj.mj_step1(m, d)
         else:
+            if n > 0:
+                mj.mj_step(m, d, n)
             mj.mj_fwdPosition(m, d)
             mj.mj_fwdVelocity(m, d)
