@@ -35,5 +35,5 @@ pip_quiet install -e ".[ros,fast,test,body,fit]"
 # Compile the numba kernels once now (cached next to the sources), so the first node,
 # test or demo does not pay for it, and parallel processes do not all compile at once.
 echo "compiling the model kernels (once; cached afterwards)..."
-.venv/bin/python -c "import xbridge_ros.core.kernels"
+.venv/bin/python -c "import xbridge_ros.core.kernels, xbridge_ros.core.mtu_kernels"
 echo "set-up done: $(pwd)/.venv (commands in .venv/bin)"

@@ -21,7 +21,7 @@ import hashlib
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from . import kernels, numerics, spindle
 from .kernels import run_held_cells, run_spindle_cells
@@ -99,3 +99,10 @@ def _flush_stale_cache() -> bool:
 
 
 CACHE_WAS_STALE = _flush_stale_cache()
+
+#: The argument types RigidMTUBatch passes (C-contiguous float64 arrays, dt a float):
+#: compiled (or loaded from the cache) on import, so scripts/setup.sh can compile it once.
+_A1, _A2, _A3 = types.float64[::1], types.float64[:, ::1], types.float64[:, :, ::1]
+HELD_SIGNATURE = types.int64(_A2, _A2, _A1, _A1, _A3, _A2, _A2, _A1, _A1, _A1, _A1,
+                             types.float64, _A1, _A1, _A2, _A3, _A2)
+rigid_mtu_spindle_held.compile(HELD_SIGNATURE)
