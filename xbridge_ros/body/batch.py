@@ -1,8 +1,8 @@
 """N hoppers in one process, the muscles of all N as one batch (ROS-free).
 
 :class:`HopperBatch` runs the loop of :mod:`.loop` (the same coupling rule, step by step)
-for N bodies at once: N MuJoCo bodies (one :class:`~.hopper.Hopper` each: N ``MjData``,
-each stepped with ``mj_step`` as the single loop steps it) and one muscle object for all
+for N bodies at once: N MuJoCo bodies (one :class:`~.hopper.Hopper` each: N ``MjData`` of
+one ``MjModel``, each stepped as the single loop steps it) and one muscle object for all
 N, so one loop step makes, whatever N, one kernel call for the N fibres and their
 spindles (numba; numpy: one model call for the fibres, one for the spindles):
 
@@ -185,8 +185,10 @@ class HopperBatch:
         self.muscle_name = muscle
         self.hopper_muscle = hm
         self.record = bool(record)
-        self.hoppers = [Hopper(model_path, c.initial_height_m) for c in configs]
-        h0 = self.hoppers[0]
+        h0 = Hopper(model_path, configs[0].initial_height_m)
+        # N MjData of one MjModel
+        self.hoppers = [h0] + [Hopper(initial_height_m=c.initial_height_m, share_model_of=h0)
+                               for c in configs[1:]]
         if abs(h0.mtu_rest_length_m - hm.rest_mtu_length_m) > 1e-9 * hm.rest_mtu_length_m:
             raise ParameterError(f"the body's mtu_rest_length_m={h0.mtu_rest_length_m!r} "
                                  f"m differs from the muscle's rest MTU length "

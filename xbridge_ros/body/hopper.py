@@ -78,24 +78,32 @@ class Hopper:
         model_path: MJCF file (default: the shipped hopper.xml).
         initial_height_m: torso height at the start, m (None: the MJCF's); the leg
             starts at q = 0 (MTU at its rest length), at rest.
+        share_model_of: another Hopper whose ``MjModel`` this one uses (its own
+            ``MjData``; nothing here writes to the model): the bodies of a batch
+            (:mod:`.batch`) share one. ``model_path`` is then ignored.
 
     The physics step is MuJoCo's ``mj_step`` with the MJCF's timestep; the loop
     (:mod:`xbridge_ros.body.loop`) runs ``physics_substeps`` of them per loop step.
     """
 
     def __init__(self, model_path: str | Path | None = None,
-                 initial_height_m: float | None = None) -> None:
+                 initial_height_m: float | None = None, share_model_of: Hopper | None = None
+                 ) -> None:
         import mujoco
 
         self._mj = mujoco
-        path = Path(model_path) if model_path is not None else default_model_path()
-        if not path.is_file():
-            raise BodyModelError(f"body model {path} does not exist")
-        try:
-            self.model = mujoco.MjModel.from_xml_path(str(path))
-        except Exception as exc:  # mujoco raises ValueError with the parser's message
-            msg = " ".join(str(exc).split())
-            raise BodyModelError(f"body model {path} is not valid MJCF: {msg}") from None
+        if share_model_of is not None:  # the same MjModel, an MjData of its own
+            path = share_model_of.path
+            self.model = share_model_of.model
+        else:
+            path = Path(model_path) if model_path is not None else default_model_path()
+            if not path.is_file():
+                raise BodyModelError(f"body model {path} does not exist")
+            try:
+                self.model = mujoco.MjModel.from_xml_path(str(path))
+            except Exception as exc:  # mujoco raises ValueError with the parser's message
+                msg = " ".join(str(exc).split())
+                raise BodyModelError(f"body model {path} is not valid MJCF: {msg}") from None
         self.path = path
         m = self.model
         kinds = {"joint": mujoco.mjtObj.mjOBJ_JOINT, "tendon": mujoco.mjtObj.mjOBJ_TENDON,
