@@ -39,7 +39,7 @@ from .loop import RECORD_FIELDS, LoopConfig, LoopError, _whole
 from .muscles import HillMTU, HopperMuscle, load_hopper_muscle
 from .reflex import Reflex
 
-__all__ = ["HillMTUBatch", "HopperBatch", "MUSCLES", "run_offline_batch"]
+__all__ = ["HillMTUBatch", "HopperBatch", "MUSCLES", "ReflexBatch", "run_offline_batch"]
 
 #: The muscles a batch can run.
 MUSCLES = ("crossbridge", "hill")
@@ -121,6 +121,61 @@ class HillMTUBatch:
         return dict(out)
 
 
+class ReflexBatch:
+    """N reflexes (:class:`.reflex.Reflex`) as arrays: the same a_k, u_ff and delayed Ia
+    bit for bit (the same float operations elementwise; ``math.fmod`` and ``np.fmod`` are
+    both the exact C fmod). The Ia history of each is a ring of D + 1 values.
+
+    Args:
+        params: one :class:`.reflex.ReflexParams` per reflex.
+        loop_dt_s: the loop step, s.
+    """
+
+    def __init__(self, params: Sequence[Any], loop_dt_s: float) -> None:
+        singles = [Reflex(p, loop_dt_s) for p in params]  # validates, and gives each D
+        self.n = len(singles)
+        arr = lambda f: np.array([getattr(p, f) for p in params], dtype=float)  # noqa: E731
+        self._period = arr("burst_period_s")
+        self._duration = arr("burst_duration_s")
+        self._onset = arr("burst_onset_s")
+        self._burst = arr("burst_activation")
+        self._baseline = arr("baseline_activation")
+        self._gain = arr("ia_gain_per_spikes_per_s")
+        self._offset = arr("ia_offset_spikes_per_s")
+        self._slots = np.array([r.delay_steps + 1 for r in singles], dtype=np.int64)
+        self._ring = np.zeros((self.n, int(self._slots.max())))
+        self._rows = np.arange(self.n)
+
+    def reset(self, idx: Any = None) -> None:
+        """Reflexes ``idx`` (None: all) back to t = 0 with no Ia history."""
+        if idx is None:
+            self._ring[:] = 0.0
+        else:
+            self._ring[idx] = 0.0
+
+    def feed_forward(self, t_s: np.ndarray) -> np.ndarray:
+        """u_ff(t) of each reflex at its time t (s), as :meth:`.reflex.Reflex.feed_forward`."""
+        phase = np.fmod(t_s - self._onset + 1e-12, self._period)
+        on = np.where(phase < self._duration, self._burst, self._baseline)
+        return np.where(t_s + 1e-12 < self._onset, self._baseline, on)
+
+    def delayed_ia(self, k: np.ndarray) -> np.ndarray:
+        """Ia(t_k - D dt) of each reflex at its step k (spikes/s)."""
+        return self._ring[self._rows, k % self._slots]
+
+    def activation(self, t_s: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                   np.ndarray]:
+        """(a_k, u_ff, delayed Ia) of each reflex at its time t_k (s) and step k."""
+        ff = self.feed_forward(t_s)
+        ia0 = self.delayed_ia(k)
+        fb = self._gain * np.maximum(0.0, ia0 - self._offset)
+        return np.minimum(1.0, np.maximum(0.0, ff + fb)), ff, ia0
+
+    def push_ia(self, k: np.ndarray, ia: np.ndarray) -> None:
+        """Record each reflex's Ia reported at the end of its step k (finite values)."""
+        self._ring[self._rows, k % self._slots] = ia
+
+
 class _CrossbridgeBatch:
     """RigidMTUBatch behind the batch's muscle interface (the velocity is not a command:
     the cross-bridge fibre takes it from its own length history)."""
@@ -197,8 +252,9 @@ class HopperBatch:
         self.physics_substeps = _whole(dt / h0.timestep_s, "loop_dt_s / MJCF timestep")
         self.muscle: Any = _CrossbridgeBatch(hm, n, backend) if muscle == "crossbridge" \
             else HillMTUBatch(hm, n)
-        self.reflexes = [Reflex(c.reflex, dt) for c in configs]
+        self.reflex = ReflexBatch([c.reflex for c in configs], dt)
         self.k = [0] * n
+        self._k = np.zeros(n, dtype=np.int64)  # the same step counts, as an array
         self.rows: list[list[tuple]] = [[] for _ in range(n)]
         self._dropped = [c.perturbation.drop_m == 0.0 for c in configs]
         self._read = [h.readings for h in self.hoppers]
@@ -221,12 +277,13 @@ class HopperBatch:
             heights = [float(x) for x in hv]
         for i, z in zip(sel, heights):
             self.hoppers[i].reset(z)
-            self.reflexes[i].reset()
             self.k[i] = 0
             self.rows[i] = []
             self._dropped[i] = self.configs[i].perturbation.drop_m == 0.0
             self.readings[i] = self._read[i](self.record)
             self.activation[i] = 0.0
+        self.reflex.reset(idx)
+        self._k = np.array(self.k, dtype=np.int64)
         self.muscle.reset(idx)
         self.muscle_out = self.muscle.last
 
@@ -242,35 +299,27 @@ class HopperBatch:
         if activation is not None:
             ext = check.vector(activation, "activation", n, what="hoppers")
             check.check_fractions(ext, "activation", what="hopper")
-        a = self.activation
-        L = np.empty(n)
-        v = np.empty(n)
         reads = self.readings
         record = self.record
-        ff = [0.0] * n
-        dia = [0.0] * n
-        for i in range(n):
-            st = reads[i]
-            t = self.k[i] * dt
-            if not self._dropped[i]:
-                pert = self.configs[i].perturbation
-                if t + 1e-12 >= pert.after_s and not st[6]:
-                    h = self.hoppers[i]
-                    h.set_ground_height(h.ground_height_m - pert.drop_m)
-                    self._dropped[i] = True
-                    st = reads[i] = self._read[i](record)
-            if activation is None:
-                rf = self.reflexes[i]
-                a[i] = rf.activation(t)
-                if record:
-                    ff[i] = rf.feed_forward(t)
-                    dia[i] = rf.delayed_ia_spikes_per_s
-            else:
-                a[i] = ext[i]
-                if record:
-                    dia[i] = self.reflexes[i].delayed_ia_spikes_per_s
-            L[i] = st[9]
-            v[i] = st[10]
+        k = self._k
+        t = k * dt  # as BodyLoop: t_k = k * loop_dt_s
+        if not all(self._dropped):
+            for i in range(n):
+                if not self._dropped[i]:
+                    pert = self.configs[i].perturbation
+                    if t[i] + 1e-12 >= pert.after_s and not reads[i][6]:
+                        h = self.hoppers[i]
+                        h.set_ground_height(h.ground_height_m - pert.drop_m)
+                        self._dropped[i] = True
+                        reads[i] = self._read[i](record)
+        if activation is None:
+            a, ff, dia = self.reflex.activation(t, k)
+        else:
+            a = ext
+            ff = np.zeros(n)
+            dia = self.reflex.delayed_ia(k)
+        L = np.array([st[9] for st in reads])
+        v = np.array([st[10] for st in reads])
         out = self.muscle.run_held(self.hopper_muscle.dt_s, self.muscle_substeps, a, L, v)
         F = out["force"]
         ia = out["ia_rate_spikes_per_s"]
@@ -281,18 +330,23 @@ class HopperBatch:
             raise LoopError(f"hopper {i}: the muscle returned a non-finite {what} at step "
                             f"{self.k[i]} (t = {self.k[i] * dt:.6f} s); stopping the loop")
         Fl = F.tolist()
-        ial = ia.tolist()
         nsub = self.physics_substeps
+        if record:
+            al, ffl, dial, tl, ial = a.tolist(), ff.tolist(), dia.tolist(), t.tolist(), \
+                ia.tolist()
+            for i in range(n):
+                st = reads[i]
+                self.rows[i].append((tl[i], al[i], st[9], st[10], Fl[i], ial[i], ffl[i],
+                                     dial[i], st[1], st[2], st[3], st[5], float(st[6]),
+                                     st[7], st[8]))
+        hoppers, read = self.hoppers, self._read
         for i in range(n):
-            st = reads[i]
-            if record:
-                self.rows[i].append((self.k[i] * dt, float(a[i]), st[9], st[10], Fl[i],
-                                     ial[i], ff[i], dia[i], st[1], st[2], st[3], st[5],
-                                     float(st[6]), st[7], st[8]))
-            self.hoppers[i].step(Fl[i], nsub, record)
-            reads[i] = self._read[i](record)
-            self.reflexes[i].push_ia(ial[i])
-            self.k[i] += 1
+            hoppers[i].step(Fl[i], nsub, record)
+            reads[i] = read[i](record)
+        self.reflex.push_ia(k, ia)
+        self._k = k + 1
+        self.k = self._k.tolist()
+        self.activation = a.copy()
         self.muscle_out = out
 
     def run(self, n_steps: int | None = None) -> None:
