@@ -185,3 +185,31 @@ def test_rigid_mtu_batch_refused_block_changes_nothing():
     for key in ("n", "hs_length_nm"):
         assert np.array_equal(b.fibres.get_state()[key], fib[key])
         assert np.array_equal(b.spindles.get_state()["fibers"][key], sp["fibers"][key])
+
+
+def test_reflex_batch_equals_reflexes():
+    from xbridge_ros.body.batch import ReflexBatch
+    from xbridge_ros.body.reflex import Reflex
+
+    params = [ReflexParams(), ReflexParams(delay_s=0.0, ia_gain_per_spikes_per_s=0.01),
+              ReflexParams(burst_onset_s=0.0, burst_duration_s=0.35, delay_s=0.005)]
+    singles = [Reflex(p, 1e-3) for p in params]
+    batch = ReflexBatch(params, 1e-3)
+    rng = np.random.default_rng(5)
+    k = np.zeros(3, dtype=np.int64)
+    for step in range(800):
+        if step == 400:  # reflex 1 starts again
+            singles[1].reset()
+            batch.reset([1])
+            k[1] = 0
+        t = k * 1e-3
+        a, ff, dia = batch.activation(t, k)
+        for i, r in enumerate(singles):
+            ti = int(k[i]) * 1e-3
+            assert (a[i], ff[i], dia[i]) == (r.activation(ti), r.feed_forward(ti),
+                                             r.delayed_ia_spikes_per_s)
+        ia = rng.uniform(0.0, 300.0, 3)
+        batch.push_ia(k, ia)
+        for i, r in enumerate(singles):
+            r.push_ia(float(ia[i]))
+        k = k + 1
