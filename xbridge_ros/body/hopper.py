@@ -276,7 +276,8 @@ class Hopper:
         are recomputed for the new state (``mj_forward``): ``mj_step`` leaves those of the
         state it started from. ``forces=False`` computes only the position and velocity
         stages of the new state (positions, tendon length and velocity, contacts; not the
-        accelerations and contact forces, so no ground force), and reuses them for the
+        accelerations and contact forces: :meth:`state`'s ``ground_force_N`` is then not
+        the new state's; :meth:`readings` without the ground force), and reuses them for the
         next step: the first physics step is ``mj_step2`` (the stages ``mj_step1`` left, or
         ``mj_forward`` after a reset or a floor move), then ``mj_step`` for the others,
         then ``mj_step1`` for the new state. The motion is the same bit for bit
