@@ -393,7 +393,6 @@ class XbridgeHopperVectorEnv(VectorEnv):
         info = {"activation": a, "clipped": clipped}
         return task.observations(), rewards, np.zeros(n, dtype=bool), trunc, info
 
-
     def close_extras(self, **kwargs: Any) -> None:
         """End the worker processes (processes > 1)."""
         if self._workers is not None:
