@@ -32,6 +32,10 @@ def add_parser(sub) -> None:
                        help="evaluate the batches on a Dask LocalCluster of N worker "
                             "processes on this machine")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--allow-truncated", action="store_true",
+                   help="accept recording targets cut short (no MCAP footer: the recorder "
+                        "was killed), using their complete chunks (or run xbridge recover "
+                        "on them first)")
     p.set_defaults(func=run)
 
 
@@ -44,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from .errors import UserError
 
     try:
-        spec = load_spec(args.spec)
+        spec = load_spec(args.spec, allow_truncated=args.allow_truncated)
         if args.seed is not None and args.seed < 0:
             raise FitError(f"--seed {args.seed} must be >= 0")
         progress = ProgressPrinter(sys.stderr, enabled=not args.no_progress)

@@ -241,8 +241,10 @@ def _options(where: str, data: Any, cls: type) -> Any:
 
 
 def spec_from_dict(data: Any, source: str = "<dict>",
-                   base_dir: Path | None = None) -> FitSpec:
-    """Validate a spec mapping (as loaded from YAML); paths are relative to ``base_dir``."""
+                   base_dir: Path | None = None, *, allow_truncated: bool = False) -> FitSpec:
+    """Validate a spec mapping (as loaded from YAML); paths are relative to ``base_dir``.
+    ``allow_truncated``: accept recording targets without their MCAP footer (writer
+    killed), using their complete chunks (``xbridge fit --allow-truncated``)."""
     from .targets import parse_target
 
     where = source
@@ -276,7 +278,8 @@ def spec_from_dict(data: Any, source: str = "<dict>",
     traw = d.get("targets")
     if not isinstance(traw, list) or not traw:
         raise FitError(f"{where}: targets: give a list of at least one target")
-    targets = tuple(parse_target(f"{where}: targets[{i}]", t, base_dir or Path.cwd())
+    targets = tuple(parse_target(f"{where}: targets[{i}]", t, base_dir or Path.cwd(),
+                                 allow_truncated=allow_truncated)
                     for i, t in enumerate(traw))
     names = [t.name for t in targets]
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -321,10 +324,11 @@ def _dt_check(where: str, data: Any, dt: float, targets: tuple[Any, ...]) -> DtC
     return DtCheck(dt_s=fine, tolerance=tol, weight=w, targets=tuple(names))
 
 
-def load_spec(path: str | Path) -> FitSpec:
-    """Load and validate a YAML fit spec (relative paths in it are relative to the file)."""
+def load_spec(path: str | Path, *, allow_truncated: bool = False) -> FitSpec:
+    """Load and validate a YAML fit spec (relative paths in it are relative to the file;
+    ``allow_truncated`` as for :func:`spec_from_dict`)."""
     from ..core.yaml_files import load_yaml_mapping
 
     path = Path(path)
     data = load_yaml_mapping(path, "fit spec", FitError)
-    return spec_from_dict(data, str(path), path.parent)
+    return spec_from_dict(data, str(path), path.parent, allow_truncated=allow_truncated)

@@ -268,7 +268,8 @@ def _check_data(where: str, x: np.ndarray, y: np.ndarray) -> None:
 _COMMON = ("kind", "name", "weight", "scale")
 
 
-def parse_target(where: str, data: Any, base_dir: Path) -> Target:
+def parse_target(where: str, data: Any, base_dir: Path, *,
+                 allow_truncated: bool = False) -> Target:
     """One entry of ``targets:`` (see the module docstring)."""
     if not isinstance(data, dict):
         raise FitError(f"{where}: expected a mapping")
@@ -282,7 +283,7 @@ def parse_target(where: str, data: Any, base_dir: Path) -> Target:
     where = f"{where} ({name})"
     if kind in ("force_length", "force_velocity"):
         return _parse_curve(where, kind, name, weight, data)
-    return _parse_series(where, kind, name, weight, data, base_dir)
+    return _parse_series(where, kind, name, weight, data, base_dir, allow_truncated)
 
 
 def _allowed(where: str, data: dict, extra: tuple[str, ...]) -> None:
@@ -404,7 +405,7 @@ def read_timeseries_csv(path: Path, where: str) -> dict[str, np.ndarray]:
 
 
 def _parse_series(where: str, kind: str, name: str, weight: float, d: dict,
-                  base_dir: Path) -> Target:
+                  base_dir: Path, allow_truncated: bool = False) -> Target:
     key = "csv" if kind == "timeseries" else "mcap"
     _allowed(where, d, (key,))
     if not isinstance(d.get(key), str):
@@ -432,7 +433,7 @@ def _parse_series(where: str, kind: str, name: str, weight: float, d: dict,
                             scale=_scale(where, d, F), x_label="time (s)",
                             y_label="stress (N m^-2)", step_f_act=fa, step_cmd_nm=cmd,
                             sample_dt_s=float(np.mean(h)), options=opts)
-    return _parse_recording(where, name, weight, d, path)
+    return _parse_recording(where, name, weight, d, path, allow_truncated)
 
 
 def _scale(where: str, d: dict, F: np.ndarray) -> float:
@@ -450,13 +451,14 @@ def _at_rest(info: Any) -> bool:
     return bool(np.all(n == 0)) and info.start_steps_since_reset == 0
 
 
-def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path) -> Target:
+def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path,
+                     allow_truncated: bool = False) -> Target:
     from ..recording import RecordingError
     from ..replay import ReplayError, applied_array, load_run
     from ..runtime.modes import is_plain_length_mode
 
     try:
-        rec, info = load_run(path, need_outputs=True)
+        rec, info = load_run(path, need_outputs=True, allow_truncated=allow_truncated)
         t_ns, applied = applied_array(rec, info)
     except (RecordingError, ReplayError) as exc:
         raise FitError(f"{where}: {exc}") from None
@@ -473,6 +475,8 @@ def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path) 
         raise FitError(f"{where}: {path} resets the model mid-recording; fit one run "
                        "without resets")
     msgs = rec.messages[info.output_topics["force"]]
+    if rec.truncated and len(msgs) == len(applied) - 1:  # the cut fell inside the last tick
+        t_ns, applied = t_ns[:-1], applied[:-1]
     if len(msgs) != len(applied):
         raise FitError(f"{where}: {path}: {len(msgs)} force messages for "
                        f"{len(applied)} applied ticks")

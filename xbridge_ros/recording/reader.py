@@ -291,11 +291,14 @@ def _read_file(file: Path, rec: Recording, expected: dict[str, str], last_ns: di
             if regular and _ends_with_magic(fp):
                 # a killed writer never writes the end magic: this file was finished, and
                 # then damaged (e.g. a record length in its summary or footer)
-                where = ("summary or footer, after its complete data section"
-                         if state.data_end else "data section")
+                # (what xbridge recover does with it: see recording.recover)
+                where, advice = (
+                    ("summary or footer, after its complete data section",
+                     "xbridge recover rewrites it from its data section") if state.data_end
+                    else ("data section", "not a cut: xbridge recover cannot repair it"))
                 raise RecordingError(
                     f"corrupt MCAP file {file}: damaged {where} (a record near byte "
-                    f"{src.pos} runs past the end; xbridge recover rewrites it)") from None
+                    f"{src.pos} runs past the end; {advice})") from None
             rec.truncated = True
             return
         except RecordingError:

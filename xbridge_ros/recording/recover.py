@@ -8,24 +8,58 @@ chunk (schemas, channels, metadata records, messages copied byte for byte with t
 publish times and sequence numbers), then a summary, footer and end magic, and writes the bag
 directory's ``metadata.yaml`` (and the embedded ``rosbag2`` record), so every tool opens it.
 
-The pass uses the ``mcap`` library's :class:`~mcap.stream_reader.StreamReader` (speed does
-not matter here) over an input that reports a short read as the cut, and its
-:class:`~mcap.writer.Writer`. A file is replaced atomically (written beside it, then renamed);
-the partial chunk at the cut, unreadable by any tool, is dropped.
+* **A consistent cut.** A chunk can end inside a tick: the tick's applied record and some
+  of its outputs made it, the others did not. In a muscle_node recording (metadata record
+  ``xbridge``) every message logged after the last tick whose outputs are all there is
+  dropped, on every channel, so the recovered file holds whole ticks only and
+  ``xbridge replay --verify`` accepts it (it is complete now, so it must add up).
+* **Bounded memory.** Two streaming passes over the file, one chunk in memory at a time:
+  the first finds the last complete record and the per-channel log times (for the cut),
+  the second copies. A multi-gigabyte recording needs the memory of one chunk.
+* **Never under a running writer.** :class:`~xbridge_ros.recording.RecordingWriter`
+  holds an exclusive ``flock`` on its file while it is open; recover takes the same lock
+  (non-blocking) and refuses a file that a live recorder is still writing (rewriting it
+  would lose what the recorder goes on writing into the replaced file).
+* **One line for everything else**: a file that is damaged (not cut: a CRC mismatch, a
+  chunk that does not decompress) is refused and says where; a file without one complete
+  message (a stub) has nothing to recover and is refused as well.
+
+A file is replaced atomically (written beside it, then renamed); the partial chunk at the
+cut, unreadable by any tool, is dropped.
 """
 
 from __future__ import annotations
 
+import json
+import math
 import os
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .errors import RecordingError
-from .reader import MCAP_MAGIC, _mcap_files, _StrictInput, _Truncated
+from .reader import (
+    _MCAP_RECORDS,
+    _MESSAGE_HEAD,
+    _OP_CHANNEL,
+    _OP_CHUNK,
+    _OP_FOOTER,
+    _OP_MESSAGE,
+    _OP_SCHEMA,
+    _RECORD_HEAD,
+    MCAP_MAGIC,
+    _chunk_records,
+    _first_line,
+    _mcap_files,
+    _parse_record,
+    _StrictInput,
+    _Truncated,
+)
 from .rosbag2_yaml import bag_metadata, dump_yaml
+from .writer import lock_for_writing
 
-__all__ = ["RecoveredFile", "RecoveryReport", "recover_recording"]
+__all__ = ["RecoveredFile", "RecoveryReport", "lock_for_writing", "recover_recording"]
 
 
 @dataclass
@@ -34,11 +68,13 @@ class RecoveredFile:
 
     path: Path
     messages: int
-    """Messages kept (all of the complete chunks)."""
+    """Messages kept (all of the complete chunks, up to the last whole tick)."""
     was_complete: bool
     """True if the file already had its footer (left as it was)."""
     dropped_bytes: int = 0
     """Bytes after the last complete record (the cut partial chunk), dropped."""
+    dropped_messages: int = 0
+    """Complete messages dropped after the last whole tick (the incomplete last tick)."""
 
 
 @dataclass
@@ -58,6 +94,9 @@ class RecoveryReport:
                  f" ({sum(f.dropped_bytes for f in fixed)} bytes of a cut chunk dropped)"
                  if fixed else "every file already complete",
                  f"{kept} messages"]
+        tail = sum(f.dropped_messages for f in fixed)
+        if tail:
+            parts.append(f"{tail} messages of the incomplete last tick dropped")
         if self.metadata_yaml is not None:
             parts.append(f"wrote {self.metadata_yaml}")
         return f"recovered {self.path}: " + ", ".join(parts)
@@ -74,7 +113,8 @@ def recover_recording(path: str | os.PathLike[str]) -> RecoveryReport:
         always gets a (re)written ``metadata.yaml`` describing its files.
 
     Raises:
-        RecordingError: not a recording, or damage other than a cut (one line).
+        RecordingError: not a recording, still being written, nothing to recover, or
+            damage other than a cut (one line).
     """
     path = Path(path)
     if path.is_dir():
@@ -124,72 +164,226 @@ def _bag_info(stats: list[dict[str, Any]]) -> dict[str, Any]:
     return bag_metadata(list(merged.values()), files)
 
 
+#: Longest top-level record that is taken for a record cut short, not damage, bytes.
+_MAX_RECORD = 1 << 40
+
+# A record of the walk: ("message", (channel, sequence, log time, publish time, data)),
+# ("record", a parsed Schema / Channel / Metadata / DataEnd...), ("footer", None).
+_Item = tuple[str, Any]
+
+
+def _walk(src: _StrictInput, stop_at: int | None = None) -> Iterator[_Item]:
+    """The records of an MCAP file after its magic, chunks opened one at a time. With
+    ``stop_at``, the walk ends at that byte (the end of the last complete record)."""
+    read = src.read
+    unpack_head = _RECORD_HEAD.unpack
+    unpack_from = _RECORD_HEAD.unpack_from
+    unpack_msg = _MESSAGE_HEAD.unpack_from
+    while stop_at is None or src.pos < stop_at:
+        head = read(9)
+        opcode, length = unpack_head(head)
+        if not 0 < opcode < 0x10 and opcode < 0x80:  # reserved opcodes: not MCAP's
+            raise ValueError(f"reserved record opcode 0x{opcode:02x}")
+        if length > _MAX_RECORD:  # no writer makes these: a damaged length, not a cut
+            raise ValueError(f"implausible record length {length}")
+        body = read(length)
+        if opcode == _OP_FOOTER:
+            yield "footer", None
+            return
+        if opcode == _OP_MESSAGE:
+            ch, seq, t, pub = unpack_msg(body, 0)
+            yield "message", (ch, seq, t, pub, body[22:])
+        elif opcode == _OP_CHUNK:
+            data = _chunk_records(body)
+            off, end = 0, len(data)
+            while off < end:
+                op, n = unpack_from(data, off)
+                off += 9
+                stop = off + n
+                if stop > end:
+                    raise ValueError("record runs past the end of its chunk")
+                if op == _OP_MESSAGE:
+                    ch, seq, t, pub = unpack_msg(data, off)
+                    yield "message", (ch, seq, t, pub, data[off + 22:stop])
+                elif op == _OP_SCHEMA or op == _OP_CHANNEL:
+                    yield "record", _parse_record(op, data[off:stop])
+                off = stop
+        elif opcode in _MCAP_RECORDS:
+            yield "record", _parse_record(opcode, body)
+
+
+@dataclass
+class _Scan:
+    """What the first pass found."""
+
+    complete: bool = False
+    good_pos: int = len(MCAP_MAGIC)
+    topics: dict[int, str] = field(default_factory=dict)  # channel id -> topic
+    last_ns: dict[int, int] = field(default_factory=dict)  # channel id -> last log time
+    messages: int = 0
+    xbridge: dict[str, str] | None = None
+
+
+def _damaged(file: Path, pos: int, exc: BaseException | str) -> RecordingError:
+    why = exc if isinstance(exc, str) else _first_line(exc)
+    return RecordingError(f"cannot recover {file}: damaged near byte {pos} (not a cut: "
+                          f"{why}); recover repairs recordings cut short only")
+
+
+def _ends_with_magic(fp: Any) -> bool:
+    size = os.fstat(fp.fileno()).st_size
+    return size >= 2 * len(MCAP_MAGIC) and os.pread(
+        fp.fileno(), len(MCAP_MAGIC), size - len(MCAP_MAGIC)) == MCAP_MAGIC
+
+
+def _scan(file: Path, fp: Any) -> _Scan:
+    """The first pass. A cut ends the scan at the last complete record; damage after a
+    complete data section (summary, footer) too (the data is all there: it is rewritten);
+    damage inside the data section is refused."""
+    from mcap.records import Channel, DataEnd, Metadata
+
+    fp.seek(len(MCAP_MAGIC))
+    src = _StrictInput(fp, len(MCAP_MAGIC))
+    scan = _Scan()
+    data_end = False
+    try:
+        for kind, item in _walk(src):
+            if kind == "footer":
+                scan.complete = True
+                break
+            if data_end:  # the summary section: rebuilt by the writer
+                continue
+            if kind == "message":
+                scan.last_ns[item[0]] = max(scan.last_ns.get(item[0], -1), item[2])
+                scan.messages += 1
+            elif isinstance(item, Channel):
+                scan.topics.setdefault(item.id, item.topic)
+            elif isinstance(item, Metadata) and item.name == "xbridge":
+                scan.xbridge = dict(item.metadata)
+            elif isinstance(item, DataEnd):
+                data_end = True
+            # (a chunk's records all end at the chunk's end: good after its last one)
+            scan.good_pos = src.pos
+    except _Truncated:
+        if not data_end and _ends_with_magic(fp):  # finished, then damaged: no cut
+            raise _damaged(file, src.pos, "a record runs past the end of the file, which "
+                           "ends like a finished recording") from None
+    except RecordingError:
+        raise
+    except Exception as exc:  # CRC mismatch, bad zstd frame, nonsense lengths, ...
+        if not data_end:
+            raise _damaged(file, src.pos, exc) from None
+    return scan
+
+
+def _cut_ns(scan: _Scan) -> int | float:
+    """The log time after which everything is dropped: the last tick whose outputs are all
+    in the file (infinite where the file is no muscle_node recording or has no outputs)."""
+    meta = scan.xbridge
+    if not meta:
+        return math.inf
+    names: set[str] = set()
+    for key in ("output_topics", "state_topics"):
+        try:
+            value = json.loads(meta.get(key) or "{}")
+        except ValueError:
+            continue
+        if isinstance(value, dict):
+            names.update(str(v) for v in value.values())
+    per_tick = [cid for cid, topic in scan.topics.items() if topic in names]
+    if not per_tick:
+        return math.inf
+    return min(scan.last_ns.get(cid, -1) for cid in per_tick)
+
+
 def _recover_file(file: Path) -> tuple[RecoveredFile, dict[int, dict[str, Any]]]:
     """Rewrite one file if it has no footer; its per-channel statistics."""
-    import yaml
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
-    from mcap.writer import CompressionType, Writer
-
     try:
         fp = open(file, "rb")
     except OSError as exc:
         raise RecordingError(f"cannot open {file}: {exc.strerror}") from None
-    tmp = file.with_name(file.name + ".recovering")
-    out = None
-    topics: dict[int, dict[str, Any]] = {}
     with fp:
         if fp.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
             raise RecordingError(f"not an MCAP file: {file} (bad magic or empty)")
-        fp.seek(0)
-        src = _StrictInput(fp, 0)
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        complete = False
-        good_pos = len(MCAP_MAGIC)
-        records = []
-        try:
-            data_end = False
-            for record in StreamReader(src, validate_crcs=True).records:
-                if isinstance(record, Footer):
-                    complete = True
-                    break
-                if data_end:  # the summary section: rebuilt by the writer
-                    continue
-                records.append(record)
-                data_end = isinstance(record, DataEnd)
-                good_pos = src.pos
-        except _Truncated:
-            pass
-        except (McapError, ValueError) as exc:
-            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise RecordingError(f"cannot recover {file}: damaged near byte {src.pos} "
-                                 f"(not a cut): {msg}") from None
+        lock_for_writing(fp, file)  # refuse a file a live recorder writes; held till done
+        scan = _scan(file, fp)
         size = os.fstat(fp.fileno()).st_size
-    count = 0
+        if not scan.complete and scan.messages == 0:
+            raise RecordingError(
+                f"nothing to recover in {file}: it holds no complete message ({size} bytes; "
+                f"the recorder stopped before its first chunk reached the disk)")
+        cut = math.inf if scan.complete else _cut_ns(scan)
+        if cut < 0:
+            raise RecordingError(
+                f"nothing to recover in {file}: no tick with all its outputs is in it")
+        return _rewrite(file, fp, scan, cut, size)
+
+
+def _rewrite(file: Path, fp: Any, scan: _Scan, cut: int | float, size: int
+             ) -> tuple[RecoveredFile, dict[int, dict[str, Any]]]:
+    """The second pass: copy up to the cut into a new file (or, for a complete file,
+    only count), and replace the file with it."""
+    import yaml
+    from mcap.records import Channel, Metadata, Schema
+    from mcap.writer import CompressionType, Writer
+
+    from .fast_mcap import message_adder
+
+    tmp = file.with_name(file.name + ".recovering")
+    out = None
+    topics: dict[int, dict[str, Any]] = {}
+    count = dropped = 0
     try:
-        out = open(tmp, "wb")
-        w = Writer(out, compression=CompressionType.ZSTD, enable_crcs=True)
-        w.start(profile="ros2", library="xbridge_ros.recording.recover")
+        w: Writer | None = None
+        add: Callable[..., None] | None = None
+        if not scan.complete:
+            out = open(tmp, "wb")
+            w = Writer(out, compression=CompressionType.ZSTD, enable_crcs=True)
+            w.start(profile="ros2", library="xbridge_ros.recording.recover")
+            add = message_adder(w)
+        schemas: dict[int, Schema] = {}
         schema_ids: dict[int, int] = {}
         channel_ids: dict[int, int] = {}
-        for r in records:
-            if isinstance(r, Schema):
+        fp.seek(len(MCAP_MAGIC))
+        src = _StrictInput(fp, len(MCAP_MAGIC))
+        for kind, r in _walk(src, stop_at=None if scan.complete else scan.good_pos):
+            if kind == "footer":
+                break
+            if kind == "message":
+                ch, seq, t, pub, data = r
+                out_id = channel_ids.get(ch)
+                if out_id is None:
+                    raise RecordingError(f"cannot recover {file}: message on unknown "
+                                         f"channel {ch}")
+                if t > cut:
+                    dropped += 1
+                    continue
+                if add is not None:
+                    add(out_id, t, data, pub, seq)
+                st = topics[ch]
+                if st["count"] == 0:
+                    st["first_ns"] = t
+                st["last_ns"] = max(st["last_ns"], t)
+                st["count"] += 1
+                count += 1
+            elif isinstance(r, Schema):
                 schemas.setdefault(r.id, r)
             elif isinstance(r, Channel):
                 if r.id in channel_ids:
                     continue
-                channels[r.id] = r
                 s = schemas.get(r.schema_id)
                 if r.schema_id and s is None:
                     raise RecordingError(f"cannot recover {file}: channel {r.topic!r} has "
                                          f"an unknown schema")
-                if r.schema_id and r.schema_id not in schema_ids:
-                    schema_ids[r.schema_id] = w.register_schema(s.name, s.encoding, s.data)
-                channel_ids[r.id] = w.register_channel(r.topic, r.message_encoding,
-                                                       schema_ids.get(r.schema_id, 0),
-                                                       dict(r.metadata))
+                if w is not None:
+                    if r.schema_id and r.schema_id not in schema_ids:
+                        schema_ids[r.schema_id] = w.register_schema(s.name, s.encoding,
+                                                                    s.data)
+                    channel_ids[r.id] = w.register_channel(
+                        r.topic, r.message_encoding, schema_ids.get(r.schema_id, 0),
+                        dict(r.metadata))
+                else:
+                    channel_ids[r.id] = r.id
                 qos_text = r.metadata.get("offered_qos_profiles", "")
                 try:
                     qos = yaml.safe_load(qos_text) if qos_text else []
@@ -199,23 +393,9 @@ def _recover_file(file: Path) -> tuple[RecoveredFile, dict[int, dict[str, Any]]]
                                 "qos": qos if isinstance(qos, list) else [],
                                 "hash": r.metadata.get("topic_type_hash", ""), "count": 0,
                                 "first_ns": -1, "last_ns": -1}
-            elif isinstance(r, Message):
-                if r.channel_id not in channel_ids:
-                    raise RecordingError(f"cannot recover {file}: message on unknown "
-                                         f"channel {r.channel_id}")
-                w.add_message(channel_ids[r.channel_id], r.log_time, r.data, r.publish_time,
-                              r.sequence)
-                t = topics[r.channel_id]
-                if t["count"] == 0:
-                    t["first_ns"] = r.log_time
-                t["last_ns"] = max(t["last_ns"], r.log_time)
-                t["count"] += 1
-                count += 1
-            elif isinstance(r, Metadata) and r.name != "rosbag2":
+            elif isinstance(r, Metadata) and r.name != "rosbag2" and w is not None:
                 w.add_metadata(r.name, dict(r.metadata))
-        if complete:
-            out.close()
-            tmp.unlink()
+        if w is None:
             return RecoveredFile(file, count, True), topics
         meta = bag_metadata(list(topics.values()), [{
             "path": file.name, "count": count,
@@ -232,9 +412,25 @@ def _recover_file(file: Path) -> tuple[RecoveredFile, dict[int, dict[str, Any]]]
             out.close()
         tmp.unlink(missing_ok=True)
         raise RecordingError(f"cannot rewrite {file}: {exc.strerror or exc}") from None
+    except _Truncated:  # pragma: no cover - the first pass found this byte complete
+        if out is not None:
+            out.close()
+        tmp.unlink(missing_ok=True)
+        raise RecordingError(f"cannot recover {file}: it changed while being read") from None
+    except RecordingError:
+        if out is not None:
+            out.close()
+        tmp.unlink(missing_ok=True)
+        raise
+    except Exception as exc:  # damage the first pass did not see: the file changed
+        if out is not None:
+            out.close()
+        tmp.unlink(missing_ok=True)
+        raise _damaged(file, src.pos, exc) from None
     except BaseException:
         if out is not None:
             out.close()
         tmp.unlink(missing_ok=True)
         raise
-    return RecoveredFile(file, count, False, dropped_bytes=size - good_pos), topics
+    return RecoveredFile(file, count, False, dropped_bytes=size - scan.good_pos,
+                         dropped_messages=dropped), topics

@@ -78,7 +78,6 @@ def bag_metadata(topics: list[dict[str, Any]], files: list[dict[str, Any]]) -> d
             (-1 without messages).
         files: per storage file ``path`` (relative), ``count``, ``first_ns``, ``last_ns``.
     """
-    import os
 
     def span(items: list[dict[str, Any]]) -> tuple[int, int]:
         used = [i for i in items if i["count"]]
@@ -120,5 +119,32 @@ def bag_metadata(topics: list[dict[str, Any]], files: list[dict[str, Any]]) -> d
             for f in files
         ],
         "custom_data": {},
-        "ros_distro": os.environ.get("ROS_DISTRO", ""),
+        "ros_distro": ros_distro(),
     }
+
+
+#: rclpy's major version -> the ROS 2 distribution it was released for.
+RCLPY_DISTROS = {3: "humble", 7: "jazzy", 9: "kilted"}
+
+
+def ros_distro() -> str:
+    """The ROS 2 distribution of this environment: ``ROS_DISTRO`` (set by a ROS
+    installation's setup script), else that of the installed rclpy wheel (the PyPI wheels
+    set no environment; ``ros_rclpy`` 9.x is Kilted), else ``""`` (no ROS: a recording
+    written by a ROS-free script). rclpy is not imported."""
+    import os
+
+    env = os.environ.get("ROS_DISTRO", "")
+    if env:
+        return env
+    from importlib import metadata
+    for dist in ("ros_rclpy", "rclpy"):
+        try:
+            version = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            continue
+        try:
+            return RCLPY_DISTROS.get(int(version.split(".")[0]), "")
+        except ValueError:
+            return ""
+    return ""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import operator
 import os
 import threading
@@ -19,7 +20,21 @@ from .msgdefs import SUPPORTED_TYPES, TYPE_HASHES, normalize_type, schema_text
 from .qos import qos_list
 from .rosbag2_yaml import ROSBAG2_METADATA_VERSION, bag_metadata, dump_yaml
 
-__all__ = ["ROSBAG2_METADATA_VERSION", "RecordingWriter"]
+__all__ = ["ROSBAG2_METADATA_VERSION", "RecordingWriter", "lock_for_writing"]
+
+
+def lock_for_writing(fp: Any, path: Path) -> None:
+    """Take the exclusive ``flock`` a writer holds on its open file ``fp`` (released when
+    ``fp`` is closed). Raises RecordingError if another open file holds it."""
+    try:
+        fcntl.flock(fp.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise RecordingError(
+            f"{path} is being written by a running recorder (it holds the file's lock); "
+            f"stop the recording first (~/record false, or stop the node)") from None
+    except OSError:  # a file system without flock (some network mounts): no guard there
+        pass
+
 
 def _finish_chunk(writer: Writer) -> None:
     """Make the MCAP writer close its current chunk and hand all bytes to the output stream.
@@ -152,6 +167,12 @@ class RecordingWriter:
             self._fp = open(self.mcap_path, "wb")  # closed in close()
         except OSError as exc:
             raise RecordingError(f"cannot create recording {self.mcap_path}: {exc}") from None
+        try:
+            # held while the file is open: xbridge recover refuses a file being written
+            lock_for_writing(self._fp, self.mcap_path)
+        except RecordingError:
+            _close_quietly(self._fp)
+            raise
         try:
             self._mcap = Writer(
                 self._fp,
