@@ -59,7 +59,8 @@ setup(
         ("share/" + package_name + "/config/models",
          glob("config/models/*.xml") + glob("config/models/*.yaml")),
         ("share/" + package_name + "/config/fits", glob("config/fits/*.yaml")),
-        ("share/" + package_name + "/msg_defs/std_msgs/msg", glob("msg_defs/std_msgs/msg/*.msg")),
+        *((f"share/{package_name}/msg_defs/{pkg}/msg", glob(f"msg_defs/{pkg}/msg/*.msg"))
+          for pkg in ("std_msgs", "sensor_msgs", "builtin_interfaces", "diagnostic_msgs")),
     ],
     # Plain dependencies only: a `pip install .` never pulls ROS wheels over a
     # system ROS. The PyPI ROS 2 wheels are the explicit extra `ros`.

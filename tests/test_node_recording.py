@@ -37,7 +37,11 @@ def rosbags_messages(path: Path) -> tuple[dict[str, str], list[tuple[str, int, o
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         for conn, t, raw in reader.messages():
-            data = reader.deserialize(raw, conn.msgtype).data
+            msg = reader.deserialize(raw, conn.msgtype)
+            if not hasattr(msg, "data"):  # JointState, DiagnosticArray: the message
+                out.append((conn.topic, t, msg))
+                continue
+            data = msg.data
             out.append((conn.topic, t, tuple(float(v) for v in data)
                         if conn.msgtype.endswith("MultiArray") else data))
     return types, out
@@ -116,7 +120,11 @@ def test_in_process_recording_rosbags_and_bit_identical_replay(ros_context, spin
               "/arm/tension": "std_msgs/msg/Float64",
               "/arm/bound_fraction": "std_msgs/msg/Float64",
               "/arm/slack": "std_msgs/msg/Bool", "/arm/hs_length": "std_msgs/msg/Float64",
-              "/arm/muscle/applied": "std_msgs/msg/Float64MultiArray"}
+              "/arm/muscle/applied": "std_msgs/msg/Float64MultiArray",
+              # the primary outputs and the diagnostics, as published
+              "/arm/muscle_states": "sensor_msgs/msg/JointState",
+              "/arm/muscle_activity": "sensor_msgs/msg/JointState",
+              "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
     assert {"/arm/activation", "/arm/length_cmd"} <= sub_names  # the real subscriptions
     assert set(topics) - {"/arm/activation", "/arm/length_cmd",
                           "/arm/muscle/applied"} <= pub_names
@@ -132,6 +140,13 @@ def test_in_process_recording_rosbags_and_bit_identical_replay(ros_context, spin
             assert [tt for tt, _ in rows] == want_ticks  # log time = node (sim) clock
             offset = 0 if path == run else n_first + 3
             assert [v for _, v in rows] == received[key][offset:offset + len(want_ticks)]
+        for key in ("muscle_states", "muscle_activity"):  # one per published tick
+            rows = [(tt, v) for tp, tt, v in msgs if tp == f"/arm/{key}"]
+            assert [tt for tt, _ in rows] == want_ticks
+        states = [v for tp, _, v in msgs if tp == "/arm/muscle_states"]
+        tension = [v for tp, _, v in msgs if tp == "/arm/tension"]
+        assert [list(m.name) for m in states[:1]] == [["muscle"]]
+        assert [float(m.effort[0]) for m in states] == tension
         applied = [v for tp, _, v in msgs if tp == "/arm/muscle/applied"]
         assert all(row[1] == 10.0 for row in applied)  # 10 ms ticks of 1 ms steps
         rec = read_recording(path)
@@ -148,7 +163,10 @@ def test_in_process_recording_rosbags_and_bit_identical_replay(ros_context, spin
         assert "verify: OK, bit-identical" in capsys.readouterr().out
         rec, info, result = replay_file(path, verify_outputs=True)
         devs, _ = verify(rec, info, result)
-        assert [d.mismatches for d in devs] == [0, 0, 0, 0]
+        # the four per-muscle topics, then the same from muscle_states / muscle_activity
+        assert [d.output for d in devs] == ["force", "bound_fraction", "slack", "hs_length",
+                                            "length_m", "force", "bound_fraction", "slack"]
+        assert [d.mismatches for d in devs] == [0] * 8
     # the first file: commands held per tick, rejected ones ignored, area, reset
     rec = read_recording(run)
     a = rec.values("/arm/muscle/applied")

@@ -108,17 +108,23 @@ def normalize_msg(text: str) -> list[str]:
     return [line for line in lines if line]
 
 
-MSG_FILES = ["Float64", "Bool", "Float64MultiArray", "MultiArrayLayout", "MultiArrayDimension"]
+MSG_FILES = ["Float64", "Bool", "Float64MultiArray", "MultiArrayLayout", "MultiArrayDimension",
+             "Header", "sensor_msgs/JointState", "builtin_interfaces/Time",
+             "diagnostic_msgs/DiagnosticArray", "diagnostic_msgs/DiagnosticStatus",
+             "diagnostic_msgs/KeyValue"]
 
 
 @pytest.mark.parametrize("name", MSG_FILES)
 def test_msg_defs_match_installed_std_msgs(name):
-    """msg_defs equal the installed std_msgs definitions, ignoring comments and whitespace."""
+    """msg_defs equal the installed definitions (std_msgs unless named), ignoring comments
+    and whitespace."""
     share = std_msgs_share()
     if share is None:
         ros_missing("installed std_msgs share directory not found")
-    ours = (recording.msg_defs_dir() / "std_msgs" / "msg" / f"{name}.msg").read_text()
-    theirs = (share / f"{name}.msg").read_text()
+    pkg, _, name = name.rpartition("/")
+    pkg = pkg or "std_msgs"
+    ours = (recording.msg_defs_dir() / pkg / "msg" / f"{name}.msg").read_text()
+    theirs = (share.parent.parent / pkg / "msg" / f"{name}.msg").read_text()
     assert normalize_msg(ours) == normalize_msg(theirs)
     assert normalize_msg(ours), "empty definition"
 
@@ -128,8 +134,8 @@ def test_type_hashes_match_installed_std_msgs(msg_type):
     share = std_msgs_share()
     if share is None:
         ros_missing("installed std_msgs share directory not found")
-    name = msg_type.rsplit("/", 1)[1]
-    info = json.loads((share / f"{name}.json").read_text())
+    pkg, _, name = msg_type.split("/")
+    info = json.loads((share.parent.parent / pkg / "msg" / f"{name}.json").read_text())
     hashes = {h["type_name"]: h["hash_string"] for h in info["type_hashes"]}
     assert recording.TYPE_HASHES[msg_type] == hashes[msg_type]
 
@@ -346,7 +352,7 @@ def test_mcap_ros2_reads_every_message(tmp_path):
         assert reader.get_header().profile == "ros2"
         summary = reader.get_summary()
         assert {s.name: s.encoding for s in summary.schemas.values()} == {
-            t: "ros2msg" for t in recording.SUPPORTED_TYPES
+            t: "ros2msg" for t in set(TOPICS.values())
         }
         for channel in summary.channels.values():
             assert channel.message_encoding == "cdr"

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from .errors import RecordingError
-from .msgdefs import BOOL, FLOAT64, FLOAT64_MULTI_ARRAY
+from .msgdefs import BOOL, FLOAT64, FLOAT64_MULTI_ARRAY, RAW_TYPES
 
 #
 # XCDR1 little-endian: 4-byte encapsulation header 00 01 00 00, then the payload with alignment
@@ -169,10 +169,23 @@ def decode_float64_multi_array(data: bytes) -> tuple[float, ...]:
         raise RecordingError("truncated std_msgs/msg/Float64MultiArray message") from None
 
 
+def encode_raw(value: Any) -> bytes:
+    """CDR bytes serialised by the caller (:data:`~.msgdefs.RAW_TYPES`: rclpy's
+    ``serialize_message``, or :class:`JointStateEncoder`), checked for the encapsulation
+    header of plain CDR (big or little endian) only."""
+    if not isinstance(value, (bytes, bytearray, memoryview)):
+        raise RecordingError(f"a serialised message must be bytes, not {type(value).__name__}")
+    data = bytes(value)
+    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+        raise RecordingError("serialised message does not start with a CDR header")
+    return data
+
+
 ENCODERS: dict[str, Callable[[Any], bytes]] = {
     FLOAT64: encode_float64,
     BOOL: encode_bool,
     FLOAT64_MULTI_ARRAY: encode_float64_multi_array,
+    **dict.fromkeys(RAW_TYPES, encode_raw),
 }
 DECODERS: dict[str, Callable[[bytes], Any]] = {
     FLOAT64: decode_float64,

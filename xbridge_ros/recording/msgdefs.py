@@ -12,7 +12,12 @@ from .errors import RecordingError
 FLOAT64 = "std_msgs/msg/Float64"
 BOOL = "std_msgs/msg/Bool"
 FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
-SUPPORTED_TYPES = (FLOAT64, BOOL, FLOAT64_MULTI_ARRAY)
+JOINT_STATE = "sensor_msgs/msg/JointState"
+DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
+#: Types written as CDR bytes the caller serialised (muscle_node's muscle_states and
+#: muscle_activity, its /diagnostics): the writer checks only the encapsulation header.
+RAW_TYPES = (JOINT_STATE, DIAGNOSTIC_ARRAY)
+SUPPORTED_TYPES = (FLOAT64, BOOL, FLOAT64_MULTI_ARRAY, *RAW_TYPES)
 
 #: ROS 2 type description hashes (RIHS01), as rosbag2 stores them in ``topic_type_hash``.
 TYPE_HASHES = {
@@ -20,6 +25,10 @@ TYPE_HASHES = {
     BOOL: "RIHS01_feb91e995ff9ebd09c0cb3d2aed18b11077585839fb5db80193b62d74528f6c9",
     FLOAT64_MULTI_ARRAY: (
         "RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f"
+    ),
+    JOINT_STATE: "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
+    DIAGNOSTIC_ARRAY: (
+        "RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e"
     ),
 }
 

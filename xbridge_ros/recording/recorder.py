@@ -17,6 +17,13 @@ Channels (log time = node clock, ns: wall time, or ``/clock`` under ``use_sim_ti
   ``tendon_length`` (m) in mtu mode; ``spindle/ia_rate``, ``spindle/ii_rate`` (spikes/s)
   with the spindle; :data:`OUTPUT_TYPES`), one message each per published tick, with the
   published value (``force`` in N when ``cross_section_area_m2`` > 0);
+* the node's primary outputs as it publishes them: ``muscle_states`` and
+  ``muscle_activity`` (sensor_msgs/JointState, :data:`STATE_TYPES`, the bytes the node
+  publishes, one message each per published tick, logged at the tick's clock time like
+  the outputs) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, once a second),
+  so any bag tool shows the run as a user saw it. A node of several muscles without
+  ``per_muscle_topics`` publishes no per-muscle topics, and they are not recorded then
+  (``output_topics`` is empty; replay verifies from the states);
 * the applied channel ``~/applied`` (e.g. ``/arm/muscle/applied``),
   std_msgs/Float64MultiArray, one message per tick that ran steps, logged at the tick's
   clock time *before* that tick's outputs. Its ``data`` holds the fields named, in order, by
@@ -35,6 +42,16 @@ Channels (log time = node clock, ns: wall time, or ``/clock`` under ``use_sim_ti
 
 Metadata record ``xbridge`` (:data:`METADATA_NAME`; all values strings, JSON where
 structured): see :func:`run_metadata`. It is written and flushed when the file is opened.
+
+The background writer (muscle_node) and what it never does: the tick thread only
+appends to a queue bounded at :data:`QUEUE_MAX_CALLS` (a few seconds of ticks); it never
+waits for the writer. If the writer falls that far behind (a disk that stalls), whole
+ticks are dropped until the queue has drained to half (:attr:`McapRecorder.dropped_ticks`,
+:attr:`McapRecorder.dropped_messages`; the node's summary and ``/diagnostics`` show them,
+an error is logged once, and the file gets a metadata record ``xbridge_dropped`` at
+close): the recording then no longer replays past the first drop, which is said, never
+silent. :meth:`McapRecorder.close` writes everything queued (at most the bound), so a
+SIGINT loses nothing.
 """
 
 from __future__ import annotations
@@ -60,6 +77,7 @@ from . import (
     RecordingError,
     RecordingWriter,
 )
+from .msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE
 
 #: Name of the MCAP metadata record with everything an offline replay needs.
 METADATA_NAME = "xbridge"
@@ -80,6 +98,8 @@ COMMAND_FIELDS = {"activation": "f_act", "length_cmd_nm": "cmd_length_nm",
 OUTPUT_TYPES = {k: BOOL if k == "slack" else FLOAT64 for k in ALL_OUTPUTS}
 #: The node's command inputs: topic key -> message type.
 COMMAND_TYPES = {k: FLOAT64 for k in ALL_COMMANDS}
+#: The node's stamped outputs of all muscles: key -> message type.
+STATE_TYPES = {"muscle_states": JOINT_STATE, "muscle_activity": JOINT_STATE}
 
 
 def set_applied_fields(muscles: Sequence[tuple[str, Sequence[str]]]) -> tuple[str, ...]:
@@ -195,7 +215,8 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
                  steps_since_reset: int, started_clock_ns: int,
                  driver_config: Mapping[str, Any],
                  state_kind: str = "driver",
-                 muscles: Sequence[Mapping[str, Any]] = ()) -> dict[str, str]:
+                 muscles: Sequence[Mapping[str, Any]] = (),
+                 state_topics: Mapping[str, str] | None = None) -> dict[str, str]:
     """The ``xbridge`` metadata record of a muscle_node recording (all values ``str``).
 
     Args:
@@ -227,6 +248,8 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
             applied fields of :func:`set_applied_fields`. ``command_topics`` and
             ``output_topics`` then have keys ``<name>/<key>``; the other single-muscle
             keys describe the first muscle.
+        state_topics: ``{"muscle_states": resolved name, "muscle_activity": ...}``
+            (:data:`STATE_TYPES`), stored as ``state_topics`` (JSON) when given.
     """
     return {
         "format": FORMAT,
@@ -254,11 +277,15 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
         "start_steps_since_reset": str(int(steps_since_reset)),
         "started_clock_ns": str(int(started_clock_ns)),
         "time_base": "node clock (/clock under use_sim_time, else system time), ns",
-    } | ({"muscles_json": json.dumps([dict(m) for m in muscles])} if muscles else {})
+    } | ({"muscles_json": json.dumps([dict(m) for m in muscles])} if muscles else {}) \
+      | ({"state_topics": json.dumps(dict(state_topics))} if state_topics else {})
 
 
 #: How often the background thread of a :class:`McapRecorder` writes what is queued, s.
 BACKGROUND_PERIOD_S = 0.02
+#: Most calls (a tick's applied record, outputs, states; a batch of commands) the
+#: background queue holds: about 2.5 s of 1 kHz ticks, a few MB for 100 muscles.
+QUEUE_MAX_CALLS = 10_000
 
 
 class McapRecorder:
@@ -300,26 +327,49 @@ class McapRecorder:
                  on_error: Callable[[str], None] | None = None,
                  flush_interval_s: float = 0.1,
                  muscles: Sequence[tuple[str, Sequence[str], Callable[[], float]]] = (),
-                 background: bool = False) -> None:
+                 background: bool = False,
+                 state_topics: Mapping[str, str] | None = None,
+                 diagnostics_topic: str | None = None,
+                 diagnostics_qos: Any = None,
+                 max_queue: int = QUEUE_MAX_CALLS,
+                 on_drop: Callable[[str], None] | None = None) -> None:
         self._commands = dict(command_topics)
         self._out = dict(output_topics)
         self._applied = applied_topic
         self._area = area_m2
         self._resolve = resolve
         self._on_error = on_error
+        self._on_drop = on_drop
         self._muscles = tuple(muscles)
+        self._states = dict(state_topics or {})
+        self._diagnostics = diagnostics_topic
         topics = {name: COMMAND_TYPES.get(_base_key(k), FLOAT64)
                   for k, name in self._commands.items()}
         topics.update({name: OUTPUT_TYPES[_base_key(k)] for k, name in self._out.items()})
+        topics.update({name: STATE_TYPES[k] for k, name in self._states.items()})
         topics[applied_topic] = FLOAT64_MULTI_ARRAY
+        topic_qos = dict(command_qos or {})
+        if diagnostics_topic:
+            topics[diagnostics_topic] = DIAGNOSTIC_ARRAY
+            if diagnostics_qos is not None:
+                topic_qos[diagnostics_topic] = diagnostics_qos
         self.writer = RecordingWriter(path, topics, metadata={METADATA_NAME: dict(metadata)},
-                                      qos=qos, topic_qos=dict(command_qos or {}),
+                                      qos=qos, topic_qos=topic_qos,
                                       flush_interval_s=flush_interval_s)
         self.path = self.writer.bag_dir or self.writer.mcap_path
         self.failed: str | None = None
         self._outputs = tuple((k, name, OUTPUT_TYPES[_base_key(k)] == BOOL)
                               for k, name in self._out.items())
+        self._state_names = (self._states.get("muscle_states"),
+                             self._states.get("muscle_activity"))
         self._queue: deque[tuple[Callable[..., Any], tuple]] = deque()
+        self._max_queue = int(max_queue)
+        self._dropping = False  # the queue was full: ticks are dropped until it drains
+        self._skip_tick = False  # this tick's applied record was dropped: drop its outputs
+        #: Ticks (applied records) dropped because the writer fell behind (queue full).
+        self.dropped_ticks = 0
+        #: Messages dropped with them (applied records, outputs, states, commands).
+        self.dropped_messages = 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         if background:
@@ -338,6 +388,16 @@ class McapRecorder:
         """Messages written so far."""
         return self.writer.message_count
 
+    @property
+    def queued(self) -> int:
+        """Calls waiting for the background writer."""
+        return len(self._queue)
+
+    @property
+    def records_outputs(self) -> bool:
+        """Whether :meth:`on_outputs` records anything (per-muscle output topics)."""
+        return bool(self._outputs)
+
     def _fail(self, exc: Exception) -> None:
         self.failed = f"recording to {self.path} stopped: {exc}"
         self._queue.clear()
@@ -347,6 +407,24 @@ class McapRecorder:
             pass
         if self._on_error is not None:
             self._on_error(self.failed)
+
+    def _full(self) -> bool:
+        """Whether the background queue is (still) too full to take a tick (hysteresis:
+        once full, until it has drained to half)."""
+        if self._thread is None:
+            return False
+        n = len(self._queue)
+        if self._dropping:
+            if n <= self._max_queue // 2:
+                self._dropping = False
+        elif n >= self._max_queue:
+            self._dropping = True
+            if self.dropped_ticks == 0 and self._on_drop is not None:
+                self._on_drop(f"recording to {self.path}: the writer fell "
+                              f"{n} calls behind (queue full); dropping whole ticks "
+                              f"until it catches up (counted as dropped_ticks; the "
+                              f"recording does not replay past the first drop)")
+        return self._dropping
 
     def _submit(self, write: Callable[..., Any], *args: Any) -> None:
         """Run a write now, or queue it for the background thread."""
@@ -392,6 +470,9 @@ class McapRecorder:
         (one write for all of them)."""
         if self.failed:
             return
+        if self._dropping:  # (the tick that follows decides whether the queue drained)
+            self.dropped_messages += sum(1 for _ in rows)
+            return
         names = self._commands
         items = []
         for t_ns, topic, value, _, _ in rows:
@@ -407,6 +488,12 @@ class McapRecorder:
         """Record which commands the tick's steps used (a :class:`TickRecord`)."""
         if self.failed:
             return
+        if self._full():
+            self._skip_tick = True
+            self.dropped_ticks += 1
+            self.dropped_messages += 1
+            return
+        self._skip_tick = False
         row = applied_row(record, self._area())  # the area now, not when written
         if self._muscles:
             row += muscle_blocks(record, self._muscles)
@@ -419,11 +506,36 @@ class McapRecorder:
             t_ns: node clock time of the tick, ns.
             outputs: output key (of :data:`OUTPUT_TYPES`) -> the published value.
         """
-        if self.failed:
+        if self.failed or not self._outputs:
+            return
+        if self._skip_tick:
+            self.dropped_messages += len(self._outputs)
             return
         self._submit(self.writer.write_many, t_ns, tuple(
             (name, bool(outputs[k]) if is_bool else float(outputs[k]))
             for k, name, is_bool in self._outputs))
+
+    def on_states(self, t_ns: int, states: bytes | None, activity: bytes | None) -> None:
+        """Record a tick's ``muscle_states`` and ``muscle_activity`` (their CDR bytes as
+        published) at the tick's clock time ``t_ns`` (ns)."""
+        if self.failed or not self._states:
+            return
+        items = tuple((name, data) for name, data in zip(self._state_names,
+                                                         (states, activity))
+                      if name is not None and data is not None)
+        if self._skip_tick:
+            self.dropped_messages += len(items)
+            return
+        self._submit(self.writer.write_many, t_ns, items)
+
+    def on_diagnostics(self, t_ns: int, data: bytes) -> None:
+        """Record a ``/diagnostics`` message (its CDR bytes) at node clock ``t_ns``."""
+        if self.failed or not self._diagnostics:
+            return
+        if self._dropping:
+            self.dropped_messages += 1
+            return
+        self._submit(self.writer.write, self._diagnostics, t_ns, data)
 
     def maybe_flush(self) -> None:
         """Flush the current chunk if the flush interval has passed (call from a timer;
@@ -437,6 +549,11 @@ class McapRecorder:
             self._stop.set()
             self._thread.join()
         try:
+            if self.dropped_ticks and not self.writer.closed:
+                self.writer.add_metadata("xbridge_dropped", {
+                    "dropped_ticks": str(self.dropped_ticks),
+                    "dropped_messages": str(self.dropped_messages),
+                    "why": "the background writer fell behind (queue full)"})
             self.writer.close()
         except RecordingError as exc:  # pragma: no cover - disk full at close
             print(f"[muscle_node] {exc}", file=sys.stderr)

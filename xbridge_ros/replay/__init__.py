@@ -35,7 +35,7 @@ import json
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +59,7 @@ from ..recording.recorder import (
     FORMAT,
     METADATA_NAME,
     OUTPUT_TYPES,
+    STATE_TYPES,
     state_from_json,
 )
 from ..runtime.loop import Muscle, MuscleLoop
@@ -106,6 +107,9 @@ class RunInfo:
     """For a recording of several muscles, its :class:`RecordedMuscle` s (loop order)."""
     output_keys: tuple[str, ...] = ()
     """The recorded output keys (channel keys of ``output_topics``), in a fixed order."""
+    state_topics: dict[str, str] = field(default_factory=dict)
+    """``muscle_states`` / ``muscle_activity`` -> the recorded channel (metadata
+    ``state_topics``; empty in recordings made before they were recorded)."""
 
 
 @dataclass
@@ -245,8 +249,13 @@ def run_info(rec: Recording) -> RunInfo:
                           f"{meta.get('package_version', '?')})")
     commands = _meta_json(meta, "command_topics")
     outputs = _meta_json(meta, "output_topics")
+    states = _meta_json(meta, "state_topics") if "state_topics" in meta else {}
+    if not (isinstance(states, dict) and all(isinstance(v, str) for v in states.values())):
+        raise ReplayError("metadata state_topics must map names to topics")
     base = tuple(f"{m.name}/{k}" for m in muscles for k in BASE_OUTPUTS) if muscles \
         else BASE_OUTPUTS
+    if muscles and states and not outputs:  # no per-muscle topics: verified from states
+        base = ()
     for name, value, keys in (("command_topics", commands, ()),
                               ("output_topics", outputs, base)):
         if not (isinstance(value, dict) and set(keys) <= set(value)):
@@ -270,7 +279,7 @@ def run_info(rec: Recording) -> RunInfo:
         start_steps_since_reset=int(meta.get("start_steps_since_reset", "0")),
         package_version=meta.get("package_version", ""), metadata=dict(meta),
         driver_config=cfg, start_state_kind=kind, muscles=muscles,
-        output_keys=_output_keys(outputs, muscles))
+        output_keys=_output_keys(outputs, muscles), state_topics=dict(states))
 
 
 @dataclass(frozen=True)
@@ -346,6 +355,8 @@ def load_run(path: str | os.PathLike[str], *, need_outputs: bool = False,
     commands = {name: FLOAT64 for name in info.command_topics.values()}
     if need_outputs:
         required.update(outputs)
+        required.update({name: STATE_TYPES[k] for k, name in info.state_topics.items()
+                         if k in STATE_TYPES})
     require_channels(rec, required)
     present = {t: m for t, m in (outputs | commands).items() if t in rec.types}
     require_channels(rec, present)  # wrong types are errors even where not needed
@@ -461,7 +472,7 @@ def resimulate(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
     for m, o in zip(loop.muscles, per_muscle):
         for k in m.output_keys:
             key = f"{m.name}/{k}" if m.name else k
-            if key in info.output_topics:
+            if key in info.output_topics or info.state_topics:
                 outputs[key] = o[k]
     return ReplayResult(
         t_ns=t_ns, applied=applied, fields=info.applied_fields, force=out["force"],
@@ -497,9 +508,17 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
     pub = result.published
     t_pub = result.t_ns[pub]
     n_ticks = len(t_pub)
-    for key in info.output_keys:
-        topic = info.output_topics[key]
-        msgs = rec.messages[topic]
+    series = [(key, info.output_topics[key], rec.messages[info.output_topics[key]],
+               result.outputs[key], _base_key(key, info.muscles) == "slack")
+              for key in info.output_keys]
+    if info.state_topics:  # the recorded muscle_states / muscle_activity
+        from .states import state_series
+
+        muscles = ([(f"{m.name}/", m.driver_config) for m in info.muscles] if info.muscles
+                   else [("", info.driver_config)])
+        series += [(s.key, s.topic, s.messages, s.sim, s.is_bool) for s in state_series(
+            rec.messages, info.state_topics, muscles, result.outputs)]
+    for key, topic, msgs, sim_all, is_bool in series:
         n = min(len(msgs), n_ticks)
         if len(msgs) != n_ticks:
             if not rec.truncated or abs(len(msgs) - n_ticks) > 1:
@@ -511,8 +530,8 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
             k = int(np.argmax(times != t_pub[:n]))
             raise ReplayError(f"{topic!r} message {k} is logged at {times[k]} ns, its tick "
                               f"at {t_pub[k]} ns")
-        sim = result.outputs[key][pub][:n]
-        if _base_key(key, info.muscles) == "slack":
+        sim = sim_all[pub][:n]
+        if is_bool:
             got = np.fromiter((bool(m[1]) for m in msgs[:n]), dtype=bool, count=n)
             diff = sim != got
             devs.append(Deviation(key, n, float(np.count_nonzero(diff)),
@@ -654,7 +673,8 @@ def format_deviations(devs: Sequence[Deviation]) -> list[str]:
     """One line per output: largest deviation and count of differing ticks."""
     units = {"force": "(published unit)", "bound_fraction": "", "hs_length": "nm",
              "slack": "mismatching ticks", "fiber_length": "m", "tendon_length": "m",
-             "spindle/ia_rate": "spikes/s", "spindle/ii_rate": "spikes/s"}
+             "spindle/ia_rate": "spikes/s", "spindle/ii_rate": "spikes/s",
+             "length_m": "m"}
     lines = []
     for d in devs:
         state = "bit-identical" if d.mismatches == 0 else f"{d.mismatches} ticks differ"

@@ -121,11 +121,20 @@ class MuscleStateOutputs:
             return
         reset = frozenset(self._reset) if self._reset else frozenset()
         self._reset.clear()
-        self._prev, self._latest = self._latest, [values, t_ns, reset, None]
+        # [values, t, reset, lengths, states bytes, activity bytes] (computed once)
+        self._prev, self._latest = self._latest, [values, t_ns, reset, None, None, None]
         if self._subs["states"]:
             self._emit_states()
         if self._subs["activity"]:
             self._emit_activity()
+
+    def encoded(self) -> tuple[bytes | None, bytes | None]:
+        """The CDR bytes of the latest tick's ``muscle_states`` and ``muscle_activity``
+        (what was or would have been published; recorders take them), or Nones before
+        the first."""
+        if self._latest is None:
+            return None, None
+        return self._states_bytes(), self._activity_bytes()
 
     def _lengths(self, entry: list) -> np.ndarray:
         """The SI lengths of a [values, t, reset, lengths] entry (computed once)."""
@@ -140,7 +149,15 @@ class MuscleStateOutputs:
         return entry[3]
 
     def _emit_states(self) -> None:
+        self._pub.publish(self._states_bytes())
+
+    def _emit_activity(self) -> None:
+        self._pub_activity.publish(self._activity_bytes())
+
+    def _states_bytes(self) -> bytes:
         latest = self._latest
+        if latest[4] is not None:
+            return latest[4]
         values, t_ns, reset = latest[0], latest[1], latest[2]
         pos = self._lengths(latest)
         if self._prev is None or (dt := (t_ns - self._prev[1]) * 1e-9) <= 0:
@@ -150,14 +167,19 @@ class MuscleStateOutputs:
             if reset:
                 vel[list(reset)] = 0.0
         force = output_column(values, self._keys, "force")
-        self._pub.publish(self._states.encode(t_ns, pos, vel, force))
+        latest[4] = self._states.encode(t_ns, pos, vel, force)
+        return latest[4]
 
-    def _emit_activity(self) -> None:
-        values, t_ns = self._latest[0], self._latest[1]
+    def _activity_bytes(self) -> bytes:
+        latest = self._latest
+        if latest[5] is not None:
+            return latest[5]
+        values, t_ns = latest[0], latest[1]
         out = self._activity.arrays[0]
         for key, (dest, src) in self._slots.items():
             out[dest] = output_column(values, self._keys, key)[src]
-        self._pub_activity.publish(self._activity.encode(t_ns))
+        latest[5] = self._activity.encode(t_ns)
+        return latest[5]
 
     def _matched(self, key: str):
         def cb(info: Any) -> None:

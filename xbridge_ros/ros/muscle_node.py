@@ -61,6 +61,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
@@ -331,8 +332,9 @@ class MuscleNode(Node):
 
         self._recording = RecordingControl(
             self, loop, initial_activation=float(v["initial_activation"]), qos=qos,
-            outputs={key: self.resolve_topic_name(key) for key in self._record_keys},
-            locked=self._locked)
+            # the per-muscle topics are recorded where the node publishes them
+            outputs={key: self.resolve_topic_name(key) for key in self._record_keys}
+            if per_muscle else {}, locked=self._locked)
         if v["record_path"]:
             try:
                 self._recording.start(v["record_path"])
@@ -365,6 +367,20 @@ class MuscleNode(Node):
         with self._lock:
             if recorder in self._recorders:
                 self._recorders.remove(recorder)
+
+    def record_diagnostics(self, msg: Any) -> None:
+        """Hand a ``/diagnostics`` message the node publishes to the recorders (node
+        health, once a second)."""
+        recs = [r for r in self._recorders if hasattr(r, "on_diagnostics")]
+        if recs:
+            data, t_ns = serialize_message(msg), self._clock.now().nanoseconds
+            for r in recs:
+                r.on_diagnostics(t_ns, data)
+
+    @property
+    def is_recording(self) -> bool:
+        """Whether a recorder is attached."""
+        return bool(self._recorders)
 
     # --------------------------------------------------------------- commands
     def hold_command(self, i: int, topic: str, value: float) -> None:
@@ -638,9 +654,15 @@ class MuscleNode(Node):
                 pub.publish(msg)
         self._state_out.publish(values)
         if self._recorders:
-            out = dict(zip(self._record_keys, (v for mv in values for v in mv)))
+            out = None
             for rec in self._recorders:
-                rec.on_outputs(now_ns, out)
+                if getattr(rec, "records_outputs", True):
+                    if out is None:
+                        out = dict(zip(self._record_keys, (v for mv in values for v in mv)))
+                    rec.on_outputs(now_ns, out)
+                on_states = getattr(rec, "on_states", None)
+                if on_states is not None:  # muscle_states, muscle_activity as published
+                    on_states(now_ns, *self._state_out.encoded())
 
     # ------------------------------------------------------------------ reset
     def reset_muscle(self) -> int:
@@ -867,7 +889,17 @@ class MuscleNode(Node):
                 f"tick_jitter_us_median={pct(jitter, 0.5)} "
                 f"tick_jitter_us_p99={pct(jitter, 0.99)} "
                 f"tick_work_us_median={pct(work, 0.5)} "
-                f"tick_work_us_p99={pct(work, 0.99)}")
+                f"tick_work_us_p99={pct(work, 0.99)}"
+                f"{self._recording_summary()}")
+
+    def _recording_summary(self) -> str:
+        """`` recording_dropped_ticks=... recording_dropped_messages=...`` (the writer fell
+        behind; "" when nothing was dropped or nothing recorded)."""
+        st = self._recording.status()
+        if not (st.get("dropped_ticks") or st.get("dropped_messages")):
+            return ""
+        return (f" recording_dropped_ticks={st['dropped_ticks']} "
+                f"recording_dropped_messages={st['dropped_messages']}")
 
     def destroy_node(self) -> None:
         """Stop the tick thread (it publishes), then destroy the node's entities."""

@@ -72,9 +72,13 @@ class NodeHealth:
             self._check_duplicates()
         now = time.monotonic()
         counters = self._counters()
-        if self._pub is not None and self._pub.get_subscription_count():
+        subscribed = self._pub is not None and self._pub.get_subscription_count()
+        if subscribed or (self._pub is not None and node.is_recording):
             with node.lock:  # consistent reads of the loop between ticks
-                self._pub.publish(self._message(counters, now - self._last_t))
+                msg = self._message(counters, now - self._last_t)
+                if subscribed:
+                    self._pub.publish(msg)
+                node.record_diagnostics(msg)  # the recording holds it as published
         self._last, self._last_t = counters, now
 
     def _check_duplicates(self) -> None:
@@ -108,6 +112,8 @@ class NodeHealth:
                     why.append(f"{d[key]} {text}")
             if rec["failed"]:
                 why.append(rec["failed"])
+            if rec.get("dropped_ticks"):
+                why.append(f"recording dropped {rec['dropped_ticks']} ticks (writer behind)")
             if why:
                 level = DiagnosticStatus.WARN
         fqn = node.get_fully_qualified_name()
@@ -124,7 +130,10 @@ class NodeHealth:
                     _kv("unconverged_steps", c["unconverged"]),
                     _kv("recording", rec["state"]), _kv("recording_path", rec["path"]),
                     _kv("recording_bytes", rec["bytes"]),
-                    _kv("recording_messages", rec["messages"])])
+                    _kv("recording_messages", rec["messages"]),
+                    _kv("recording_queued", rec.get("queued", 0)),
+                    _kv("recording_dropped_ticks", rec.get("dropped_ticks", 0)),
+                    _kv("recording_dropped_messages", rec.get("dropped_messages", 0))])
         out = [status]
         for m, values in zip(node.loop.muscles, node.last_outputs):
             label = m.name or node.get_name()

@@ -22,8 +22,11 @@ from std_srvs.srv import SetBool
 from .. import __version__
 from ..recording import RecordingError
 from ..recording.qos import qos_from_endpoints
-from ..recording.recorder import McapRecorder, free_path, run_metadata
+from ..recording.recorder import STATE_TYPES, McapRecorder, free_path, run_metadata
 from ..runtime.loop import MuscleLoop
+
+#: The diagnostics topic the node publishes (and records).
+DIAGNOSTICS_TOPIC = "/diagnostics"
 
 
 class RecordingControl:
@@ -48,6 +51,9 @@ class RecordingControl:
         self._locked = locked
         self.recorder: McapRecorder | None = None
         self._failed = ""
+        #: Ticks and messages the recordings stopped so far dropped (writer behind).
+        self.dropped_ticks_before = 0
+        self.dropped_messages_before = 0
         self._flush_timer = None
         node.create_service(SetBool, "~/record", locked(self._on_record))
 
@@ -77,6 +83,8 @@ class RecordingControl:
                 muscles.append({"name": m.name, "driver_config": m.config.to_dict(),
                                 "commands": list(names), "initial_activation": act})
                 channels.append((m.name, names, lambda m=m: m.area_m2))
+        # what the node publishes for all muscles, recorded as published
+        states = {k: node.resolve_topic_name(k) for k in STATE_TYPES}
         cfg = loop.config
         meta = run_metadata(
             package_version=__version__, params_json=cfg.params().to_json(),
@@ -88,12 +96,15 @@ class RecordingControl:
             command_topics=commands, output_topics=self._outputs,
             model_state=loop.get_state(), steps_since_reset=loop.steps_since_reset,
             started_clock_ns=node.get_clock().now().nanoseconds,
-            driver_config=cfg.to_dict(), state_kind=loop.state_kind, muscles=muscles)
+            driver_config=cfg.to_dict(), state_kind=loop.state_kind, muscles=muscles,
+            state_topics=states)
         log = node.get_logger()
         rec = McapRecorder(target, meta, command_topics=commands, output_topics=self._outputs,
                            applied_topic=applied, area_m2=lambda: loop.area_m2,
                            qos=self._qos, resolve=node.resolve_topic_name,
                            on_error=log.error, muscles=channels, background=True,
+                           state_topics=states, diagnostics_topic=DIAGNOSTICS_TOPIC,
+                           on_drop=log.error,
                            command_qos={name: qos_from_endpoints(
                                node.get_publishers_info_by_topic(name))
                                for name in commands.values()})
@@ -111,11 +122,18 @@ class RecordingControl:
 
     def status(self) -> dict[str, Any]:
         """state (``off``, ``recording`` or ``failed``), path, bytes on disk, messages
-        written and the error that stopped the last recording ("" if none)."""
+        written, the error that stopped the last recording ("" if none), ticks and
+        messages dropped since start (the writer fell behind: queue full) and calls
+        queued for the writer."""
         rec = self.recorder
+        dropped = {"dropped_ticks": self.dropped_ticks_before,
+                   "dropped_messages": self.dropped_messages_before, "queued": 0}
         if rec is None:
             return {"state": "off", "path": "", "bytes": 0, "messages": 0,
-                    "failed": self._failed}
+                    "failed": self._failed, **dropped}
+        dropped = {"dropped_ticks": self.dropped_ticks_before + rec.dropped_ticks,
+                   "dropped_messages": self.dropped_messages_before + rec.dropped_messages,
+                   "queued": rec.queued}
         if rec.failed:
             self._failed = rec.failed
         try:
@@ -123,7 +141,8 @@ class RecordingControl:
         except OSError:
             size = 0
         return {"state": "failed" if rec.failed else "recording", "path": str(rec.path),
-                "bytes": size, "messages": rec.message_count, "failed": rec.failed or ""}
+                "bytes": size, "messages": rec.message_count, "failed": rec.failed or "",
+                **dropped}
 
     def target(self, path: str) -> Path:
         """The file to record to: ``path`` (or a free numbered variant of it), else
@@ -150,6 +169,8 @@ class RecordingControl:
             self._flush_timer = None
         self._node.remove_recorder(rec)
         rec.close()
+        self.dropped_ticks_before += rec.dropped_ticks
+        self.dropped_messages_before += rec.dropped_messages
         return rec
 
     def _on_record(self, request: SetBool.Request, response: SetBool.Response
