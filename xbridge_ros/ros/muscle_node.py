@@ -32,8 +32,9 @@ tick copies: both atomic under the GIL).
 Command holding (the sentence of the docs): every model step of a tick uses the
 commands (activation or calcium, length, MTU length or force, gammas) of the latest
 valid messages received before that tick started; a message arriving while a tick
-runs takes effect at the next tick. Up to ``qos_depth`` messages per polled topic wait
-between two ticks (KEEP_LAST: a faster stream loses its oldest ones).
+runs takes effect at the next tick. Up to ``qos_command_depth`` messages per polled topic
+wait between two ticks (KEEP_LAST: a faster stream loses its oldest ones, and the gaps in
+each publisher's sequence numbers are counted as ``lost_commands``).
 
 Recording hooks: objects added with :meth:`MuscleNode.add_recorder` receive every
 received command, every applied :class:`~xbridge_ros.runtime.scheduler.TickRecord` and every
@@ -209,6 +210,12 @@ class MuscleNode(Node):
         self._lock = threading.RLock()
         #: Command subscriptions whose messages the ticks take (:meth:`take_commands`).
         self._polled: list[Any] = []
+        #: (polled subscription, publisher gid) -> the last publication sequence number
+        #: taken: a gap is a lost command (DDS history overflow or transport loss)
+        self._last_seq: dict[tuple[int, bytes], int] = {}
+        #: Command messages lost before the node took them (sequence gaps per publisher
+        #: on the polled command topics), since start.
+        self.lost_commands = 0
         #: The exception that stopped the tick thread, or None.
         self.tick_error: BaseException | None = None
         try:
@@ -230,7 +237,8 @@ class MuscleNode(Node):
                 f"be one of {', '.join(_RELIABILITY)}")
         # commands: best effort by default, which every publisher reaches (a reliable
         # subscription misses best-effort publishers)
-        cmd_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(v["qos_depth"]),
+        cmd_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                             depth=int(v["qos_command_depth"]),
                              reliability=_RELIABILITY[v["qos_command_reliability"]],
                              durability=DurabilityPolicy.VOLATILE)
         self._recorders: list[MuscleRecorder] = []
@@ -506,12 +514,24 @@ class MuscleNode(Node):
         dispatch per message (20 000 messages/s: 15 against 42 us each, measured here).
         Returns the messages taken."""
         n = 0
+        last = self._last_seq
         with self._lock:  # the ticks hold it already (re-entrant)
             for sub in self._polled:
-                take, typ, got = sub.handle.take_message, sub.msg_type, []
+                take, typ, got, sid = sub.handle.take_message, sub.msg_type, [], id(sub)
                 with sub.handle:
                     while (m := take(typ, True)) is not None:
                         got.append(m[0])
+                        # a gap in a publisher's sequence numbers: commands lost in the
+                        # DDS history (KEEP_LAST qos_command_depth) or the transport
+                        info = m[1]
+                        seq = info.get("publication_sequence_number")
+                        if seq:  # (None or 0 where the middleware does not say)
+                            gid = info.get("publisher_gid")
+                            key = (sid, gid["data"] if gid else b"")
+                            prev = last.get(key)
+                            if prev is not None and seq > prev + 1:
+                                self.lost_commands += seq - prev - 1
+                            last[key] = seq
                 if got:
                     sub.callback(got)
                     n += len(got)
@@ -884,6 +904,7 @@ class MuscleNode(Node):
                 f"max_steps_per_tick={self.max_steps_per_tick} "
                 f"clock_jumps_back={sched.clock_jumps_back} "
                 f"rejected_commands={self.rejected_commands} "
+                f"lost_commands={self.lost_commands} "
                 f"tick_interval_us_median={med} tick_interval_us_p99={pct(iv, 0.99)} "
                 f"tick_interval_us_max={max(iv) / 1e3 if iv else math.nan:.1f} "
                 f"tick_jitter_us_median={pct(jitter, 0.5)} "

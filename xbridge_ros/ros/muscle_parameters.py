@@ -100,8 +100,15 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
         read_only=False),
     ParameterSpec(
         'qos_depth', 10,
-        'history depth (KEEP_LAST) of all command and output topics, messages',
+        'history depth (KEEP_LAST) of the output topics, messages',
         range=(1, 10000)),
+    ParameterSpec(
+        'qos_command_depth', 1000,
+        'history depth (KEEP_LAST) of the command subscriptions, messages: the default '
+        'holds the commands of a 1 kHz stream over the longest tick stall the node '
+        'catches up (max_catchup_steps = 1000 steps of 1 ms); messages lost beyond it are '
+        'counted (lost_commands)',
+        range=(1, 100000)),
     ParameterSpec(
         'qos_reliability', 'reliable',
         'reliability of all command and output topics',
@@ -250,7 +257,8 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
 #: The parameters that each muscle of ``muscles`` takes as ``<name>.<parameter>``
 #: (read-only; default: the node-level value). The others are the node's.
 PER_MUSCLE = tuple(n for n in MUSCLE_PARAMETERS if n not in (
-    "muscles", "per_muscle_topics", "dt_s", "publish_rate_hz", "qos_depth", "qos_reliability",
+    "muscles", "per_muscle_topics", "dt_s", "publish_rate_hz", "qos_depth",
+    "qos_command_depth", "qos_reliability",
     "qos_command_reliability", "timed_command_interpolation", "timed_command_max_lead_s",
     "max_catchup_steps", "record_path", "executor", "tick_source", "tick_thread_priority"))
 

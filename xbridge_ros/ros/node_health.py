@@ -59,6 +59,7 @@ class NodeHealth:
     def _counters(self) -> dict[str, int]:
         n = self._node
         return {"ticks": n.ticks, "skipped": n.skipped_steps, "rejected": n.rejected_commands,
+                "lost": getattr(n, "lost_commands", 0),
                 "unconverged": n.unconverged_steps, "caught_up": n.caught_up_ticks}
 
     def _on_timer(self) -> None:
@@ -107,6 +108,7 @@ class NodeHealth:
             if rate_hz < 0.95 * want_hz and not node.use_sim_time:
                 why.append(f"tick rate {rate_hz:.0f} Hz < 95 % of {want_hz:g} Hz")
             for key, text in (("skipped", "steps skipped"), ("rejected", "commands rejected"),
+                              ("lost", "commands lost before the node took them"),
                               ("unconverged", "solver steps not converged")):
                 if d[key]:
                     why.append(f"{d[key]} {text}")
@@ -127,6 +129,7 @@ class NodeHealth:
                     _kv("max_steps_per_tick", node.max_steps_per_tick),
                     _kv("tick_scheduling", node.tick_priority or "normal"),
                     _kv("rejected_commands", c["rejected"]),
+                    _kv("lost_commands", c["lost"]),
                     _kv("unconverged_steps", c["unconverged"]),
                     _kv("recording", rec["state"]), _kv("recording_path", rec["path"]),
                     _kv("recording_bytes", rec["bytes"]),

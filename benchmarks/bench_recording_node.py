@@ -1,0 +1,217 @@
+"""Benchmark of muscle_node recording many muscles at 1 kHz (a script, not a test).
+
+Runs ``muscle_node`` with N muscles (``per_muscle_topics`` false, activation 1, wall
+clock, ``record_path``) for ``--window`` s of ticking, then SIGINT, and measures:
+
+* **tick rate**: applied records in the recording per second of ticking (each tick that
+  ran steps writes one), and as % of 1 kHz;
+* **SIGINT loss**: ticks of the node's shutdown summary minus ticks in the file, whether
+  the file is complete (has its footer: no ``xbridge recover`` needed), the time from
+  SIGINT to exit, and whether the shutdown watchdog fired ("shutdown stuck");
+* **RSS** of the node process 2 s after start and at the end (growth in MB);
+* **/diagnostics**: the largest gap between two ``/diagnostics`` messages at a subscriber
+  in this process (the node publishes one a second);
+* **recording bytes per second** on disk;
+* the machine load (``/proc/loadavg``) before each run: the machine is shared, figures on a
+  loaded machine are depressed and labelled so.
+
+``--against DIR`` runs the same with the package in DIR (e.g. a ``git worktree add
+/tmp/old main`` of the previous version, sharing this venv) as the baseline, alternating
+new and old run by run, so both see the same load; ratios new/old are printed.
+
+Usage: ``source scripts/env.sh; python benchmarks/bench_recording_node.py [--muscles 1,10,100]
+[--window 20] [--repeat 1] [--against /tmp/old] [--tick-priority 0]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+NODE = "import sys; from xbridge_ros.ros.muscle_node import main; sys.exit(main())"
+
+
+def rss_mb(pid: int) -> float:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
+
+
+def load() -> str:
+    return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+
+
+class DiagnosticsProbe:
+    """Arrival times of /diagnostics in this process (its own rclpy context)."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._ctx = rclpy.Context()
+        rclpy.init(context=self._ctx)
+        self._node = rclpy.create_node("bench_diag_probe", context=self._ctx)
+        self.times: list[float] = []
+        self._node.create_subscription(DiagnosticArray, "/diagnostics",
+                                       lambda _m: self.times.append(time.monotonic()), 10)
+        self._ex = SingleThreadedExecutor(context=self._ctx)
+        self._ex.add_node(self._node)
+        self._stop = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop:
+            self._ex.spin_once(timeout_sec=0.1)
+
+    def max_gap(self, t0: float, t1: float) -> float:
+        ts = [t for t in self.times if t0 <= t <= t1]
+        edges = [t0, *ts, t1]
+        return max(b - a for a, b in zip(edges, edges[1:]))
+
+    def close(self) -> None:
+        self._stop = True
+        self._thread.join()
+        self._ex.shutdown()
+        self._node.destroy_node()
+        self._ctx.try_shutdown()
+
+
+def run_once(src: str | None, n: int, window: float, out: Path, probe: DiagnosticsProbe,
+             priority: int) -> dict:
+    """One node run of the package in ``src`` (None: the installed one)."""
+    from xbridge_ros.recording import read_recording
+
+    names = "[" + ",".join(f"m{i}" for i in range(n)) + "]"
+    env = dict(os.environ)
+    if src:
+        env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+    args = ["-p", f"muscles:={names}", "-p", "per_muscle_topics:=false", "-p",
+            f"record_path:={out}", "-p", "initial_activation:=1.0"]
+    if n == 1:
+        args = ["-p", f"record_path:={out}", "-p", "initial_activation:=1.0"]
+    if priority:
+        args += ["-p", f"tick_thread_priority:={priority}"]
+    before = load()
+    # (cwd: the output's directory, not a checkout: `python -c` puts the cwd first on
+    # sys.path, before PYTHONPATH)
+    proc = subprocess.Popen([sys.executable, "-c", NODE, "--ros-args", *args], env=env,
+                            cwd=out.parent, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+    ready = threading.Event()
+
+    def read_err() -> None:
+        for line in proc.stderr:
+            lines.append(line)
+            if "muscle ready" in line:
+                ready.set()
+
+    reader = threading.Thread(target=read_err, daemon=True)
+    reader.start()
+    if not ready.wait(120):
+        proc.kill()
+        raise SystemExit("node did not start:\n" + "".join(lines[-20:]))
+    t0 = time.monotonic()
+    time.sleep(min(2.0, window / 4))
+    rss0 = rss_mb(proc.pid)
+    time.sleep(max(0.0, window - (time.monotonic() - t0)))
+    rss1 = rss_mb(proc.pid)
+    t1 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    try:
+        rc = proc.wait(60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        rc = proc.wait()
+    stop_s = time.monotonic() - t1
+    reader.join(5)
+    log = "".join(lines)
+    m = re.search(r"summary: ticks=(\d+)", log)
+    summary_ticks = int(m.group(1)) if m else -1
+    rec = read_recording(out, topics=lambda t: t.endswith("/applied"))
+    applied = next((v for k, v in rec.messages.items() if k.endswith("/applied")), [])
+    if len(applied) > 1:
+        span_s = (applied[-1][0] - applied[0][0]) / 1e9
+    else:
+        span_s = float("nan")
+    size = out.stat().st_size if out.is_file() else sum(
+        p.stat().st_size for p in out.rglob("*") if p.is_file())
+    return {"load": before, "rc": rc, "ticks": len(applied),
+            "rate_hz": len(applied) / span_s if span_s > 0 else float("nan"),
+            "lost_ticks": summary_ticks - len(applied), "complete": not rec.truncated,
+            "stuck": "stuck" in log, "stop_s": stop_s, "rss0": rss0, "rss1": rss1,
+            "rss_growth_mb_per_min": (rss1 - rss0) / max(1e-9, t1 - t0 - min(2.0, window / 4))
+            * 60, "diag_gap_s": probe.max_gap(t0 + 1.5, t1),
+            "bytes_per_s": size / span_s if span_s > 0 else float("nan")}
+
+
+def show(label: str, n: int, r: dict) -> None:
+    print(f"  {label:<4} N={n:<4} {r['rate_hz']:7.0f} Hz ({r['rate_hz'] / 10:5.1f} %)  "
+          f"SIGINT: lost {r['lost_ticks']} ticks, "
+          f"{'complete' if r['complete'] else 'NO FOOTER'}, stop {r['stop_s']:.1f} s"
+          f"{', STUCK' if r['stuck'] else ''}, rc {r['rc']}  "
+          f"RSS {r['rss0']:.0f}->{r['rss1']:.0f} MB ({r['rss_growth_mb_per_min']:+.1f} MB/min)  "
+          f"diag gap {r['diag_gap_s']:.1f} s  {r['bytes_per_s'] / 1e3:.0f} kB/s  "
+          f"[load {r['load']}]", flush=True)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--muscles", default="1,10,100", help="muscle counts, comma-separated")
+    ap.add_argument("--window", type=float, default=20.0, help="s of ticking per run")
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--against", default=None, metavar="DIR",
+                    help="a checkout of the baseline version (run with this venv)")
+    ap.add_argument("--tick-priority", type=int, default=0)
+    args = ap.parse_args()
+    os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    probe = DiagnosticsProbe()
+    counts = [int(x) for x in args.muscles.split(",")]
+    print(f"muscle_node recording at 1 kHz, {args.window:g} s per run, SIGINT at the end; "
+          f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}; 2-core machine shared with other "
+          f"work: load (1/5/15 min) beside each run", flush=True)
+    results: dict[tuple[str, int], list[dict]] = {}
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            k = 0
+            for _ in range(args.repeat):
+                for n in counts:
+                    for label, src in (("new", None), ("old", args.against)):
+                        if label == "old" and not args.against:
+                            continue
+                        k += 1
+                        r = run_once(src, n, args.window, Path(tmp) / f"run{k}.mcap", probe,
+                                     args.tick_priority)
+                        show(label, n, r)
+                        results.setdefault((label, n), []).append(r)
+    finally:
+        probe.close()
+    if args.against:
+        print("new / old (mean over runs):")
+        for n in counts:
+            new, old = results[("new", n)], results[("old", n)]
+            def mean(rs: list[dict], key: str) -> float:
+                return sum(r[key] for r in rs) / len(rs)
+            print(f"  N={n:<4} rate {mean(new, 'rate_hz') / mean(old, 'rate_hz'):.2f}x  "
+                  f"bytes/s {mean(new, 'bytes_per_s') / mean(old, 'bytes_per_s'):.3f}x  "
+                  f"lost ticks {mean(new, 'lost_ticks'):.0f} vs {mean(old, 'lost_ticks'):.0f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
