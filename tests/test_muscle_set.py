@@ -92,8 +92,11 @@ def test_three_muscles_in_one_node_match_the_offline_loop_with_stamped_states(
     names = list(activity[-1].name)
     assert names[:2] == ["a/bound_fraction", "a/slack"] and len(names) == 6
     assert activity[-1].position[0] == want[0][1]
-    end = time.monotonic() + 3  # /diagnostics, once a second
-    while not diags and time.monotonic() < end:
+    def ticks_of(d) -> int:
+        return int(next(kv.value for s in d.status for kv in s.values if kv.key == "ticks"))
+
+    end = time.monotonic() + 5  # /diagnostics, once a second (one after the ticks)
+    while not (diags and ticks_of(diags[-1]) >= 30) and time.monotonic() < end:
         time.sleep(0.05)
     status = {s.name: s for s in diags[-1].status}
     loop_status = status["/limb/muscle: muscle loop"]
@@ -173,7 +176,10 @@ def test_a_recorded_muscle_set_replays_bit_identically(ros_context, spinner, tmp
     rec, info, result = replay_file(run, verify_outputs=True)
     assert [m.name for m in info.muscles] == MUSCLES and result.n_ticks == 20
     devs, _ = verify(rec, info, result)
-    assert len(devs) == 4 * 3 + 2 and all(d.mismatches == 0 for d in devs), devs
+    # the per-muscle topics (4 per muscle, 2 spindle rates), then the same from the
+    # recorded muscle_states (length, force) and muscle_activity (bound fraction, slack,
+    # spindle rates)
+    assert len(devs) == 2 * (4 * 3 + 2) and all(d.mismatches == 0 for d in devs), devs
     assert xbridge(["replay", str(run), "--verify", "--out", str(tmp_path / "o.csv")]) == 0
     header = (tmp_path / "o.csv").read_text().splitlines()[0]
     assert "c.spindle/ia_rate" in header and "b.force" in header

@@ -14,8 +14,12 @@ def add_parser(sub) -> None:
         "recover", help="repair a recording cut short (killed writer, full disk)",
         description="Rewrite RUN (a .mcap file or a rosbag2 bag directory) up to its last "
                     "complete chunk with summary, footer and (for a bag directory) "
-                    "metadata.yaml, so that rosbags, ros2 bag and Foxglove open it. Complete "
-                    "files are left as they are.")
+                    "metadata.yaml, so that rosbags, ros2 bag and Foxglove open it; in a "
+                    "muscle_node recording up to its last whole tick, so that xbridge "
+                    "replay --verify accepts it. Complete files are left as they are; a "
+                    "file a recorder is still writing, a stub without a complete message "
+                    "and a damaged (not cut) file are refused. Streams: one chunk in "
+                    "memory at a time.")
     p.add_argument("run", metavar="RUN", help=".mcap file or bag directory")
     p.set_defaults(func=run)
 
