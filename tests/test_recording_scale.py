@@ -58,7 +58,7 @@ def test_the_background_queue_is_bounded_never_blocks_and_counts_whole_dropped_t
                 rec.on_commands(((10**9 + k * 10**6 - 1, "activation", 0.5, True, ""),))
                 rec.on_tick_applied(_Record(k))
                 rec.on_outputs(10**9 + k * 10**6, {"force": float(k), "slack": False})
-                assert rec.queued <= 40 + 3  # bounded (a tick's calls past the mark)
+                assert rec.queued <= 40 + 4  # bounded (a tick's 4 messages past the mark)
             done.set()
 
         t = threading.Thread(target=ticks)

@@ -44,14 +44,15 @@ Metadata record ``xbridge`` (:data:`METADATA_NAME`; all values strings, JSON whe
 structured): see :func:`run_metadata`. It is written and flushed when the file is opened.
 
 The background writer (muscle_node) and what it never does: the tick thread only
-appends to a queue bounded at :data:`QUEUE_MAX_CALLS` (a few seconds of ticks); it never
-waits for the writer. If the writer falls that far behind (a disk that stalls), whole
-ticks are dropped until the queue has drained to half (:attr:`McapRecorder.dropped_ticks`,
-:attr:`McapRecorder.dropped_messages`; the node's summary and ``/diagnostics`` show them,
-an error is logged once, and the file gets a metadata record ``xbridge_dropped`` at
-close): the recording then no longer replays past the first drop, which is said, never
-silent. :meth:`McapRecorder.close` writes everything queued (at most the bound), so a
-SIGINT loses nothing.
+appends to a queue bounded at :data:`QUEUE_MAX_UNITS` (a message, or 2 KiB of one, is a
+unit: the bound holds the writer's backlog to a few seconds of work and tens of MB, at
+any muscle count); it never waits for the writer. If the writer falls that far behind
+(a disk that stalls), whole ticks are dropped until the queue has drained to half
+(:attr:`McapRecorder.dropped_ticks`, :attr:`McapRecorder.dropped_messages`; the node's
+summary and ``/diagnostics`` show them, an error is logged once, and the file gets a
+metadata record ``xbridge_dropped`` at close): the recording then no longer replays past
+the first drop, which is said, never silent. :meth:`McapRecorder.close` writes
+everything queued (at most the bound), so a SIGINT loses nothing.
 """
 
 from __future__ import annotations
@@ -283,9 +284,26 @@ def run_metadata(*, package_version: str, params_json: str, dt_s: float, backend
 
 #: How often the background thread of a :class:`McapRecorder` writes what is queued, s.
 BACKGROUND_PERIOD_S = 0.02
-#: Most calls (a tick's applied record, outputs, states; a batch of commands) the
-#: background queue holds: about 2.5 s of 1 kHz ticks, a few MB for 100 muscles.
-QUEUE_MAX_CALLS = 10_000
+#: Most work the background queue holds, in units of one message or 2 KiB of message
+#: bytes (:func:`_units`): 100 muscles without per-muscle topics (3 messages, 12 KB a
+#: tick) about 2 s of 1 kHz ticks and 25 MB; it drains in well under a second.
+QUEUE_MAX_UNITS = 20_000
+#: Message bytes per queue unit.
+UNIT_BYTES = 2048
+
+
+def _units(write_name: str, args: tuple) -> int:
+    """The queue units of a queued writer call (:data:`QUEUE_MAX_UNITS`)."""
+    if write_name == "write_each":
+        return len(args[0])
+    if write_name == "write_many":
+        items = args[1]
+        return len(items) + sum(len(v) for _, v in items if isinstance(v, bytes)) // UNIT_BYTES
+    if write_name == "write":
+        v = args[2]
+        return 1 + (len(v) // UNIT_BYTES if isinstance(v, bytes) else
+                    len(v) // 256 if isinstance(v, tuple) else 0)
+    return 1
 
 
 class McapRecorder:
@@ -331,7 +349,7 @@ class McapRecorder:
                  state_topics: Mapping[str, str] | None = None,
                  diagnostics_topic: str | None = None,
                  diagnostics_qos: Any = None,
-                 max_queue: int = QUEUE_MAX_CALLS,
+                 max_queue: int = QUEUE_MAX_UNITS,
                  on_drop: Callable[[str], None] | None = None) -> None:
         self._commands = dict(command_topics)
         self._out = dict(output_topics)
@@ -362,8 +380,11 @@ class McapRecorder:
                               for k, name in self._out.items())
         self._state_names = (self._states.get("muscle_states"),
                              self._states.get("muscle_activity"))
-        self._queue: deque[tuple[Callable[..., Any], tuple]] = deque()
+        # (write, args, units); queued units = submitted (tick side) - written (writer)
+        self._queue: deque[tuple[Callable[..., Any], tuple, int]] = deque()
         self._max_queue = int(max_queue)
+        self._submitted_units = 0
+        self._written = [0]  # units written by the thread (a list: it holds no self)
         self._dropping = False  # the queue was full: ticks are dropped until it drains
         self._skip_tick = False  # this tick's applied record was dropped: drop its outputs
         #: Ticks (applied records) dropped because the writer fell behind (queue full).
@@ -374,7 +395,8 @@ class McapRecorder:
         self._thread: threading.Thread | None = None
         if background:
             self._thread = threading.Thread(
-                target=self._run, args=(weakref.ref(self), self._queue, self._stop),
+                target=self._run,
+                args=(weakref.ref(self), self._queue, self._stop, self._written),
                 daemon=True, name="mcap_recorder")
             self._thread.start()
 
@@ -390,8 +412,8 @@ class McapRecorder:
 
     @property
     def queued(self) -> int:
-        """Calls waiting for the background writer."""
-        return len(self._queue)
+        """Work waiting for the background writer, in queue units (:data:`UNIT_BYTES`)."""
+        return self._submitted_units - self._written[0]
 
     @property
     def records_outputs(self) -> bool:
@@ -401,6 +423,7 @@ class McapRecorder:
     def _fail(self, exc: Exception) -> None:
         self.failed = f"recording to {self.path} stopped: {exc}"
         self._queue.clear()
+        self._written[0] = self._submitted_units
         try:
             self.writer.close()
         except RecordingError:
@@ -413,7 +436,7 @@ class McapRecorder:
         once full, until it has drained to half)."""
         if self._thread is None:
             return False
-        n = len(self._queue)
+        n = self.queued
         if self._dropping:
             if n <= self._max_queue // 2:
                 self._dropping = False
@@ -421,7 +444,7 @@ class McapRecorder:
             self._dropping = True
             if self.dropped_ticks == 0 and self._on_drop is not None:
                 self._on_drop(f"recording to {self.path}: the writer fell "
-                              f"{n} calls behind (queue full); dropping whole ticks "
+                              f"{n} messages behind (queue full); dropping whole ticks "
                               f"until it catches up (counted as dropped_ticks; the "
                               f"recording does not replay past the first drop)")
         return self._dropping
@@ -429,7 +452,9 @@ class McapRecorder:
     def _submit(self, write: Callable[..., Any], *args: Any) -> None:
         """Run a write now, or queue it for the background thread."""
         if self._thread is not None:
-            self._queue.append((write, args))
+            units = _units(getattr(write, "__name__", ""), args)
+            self._submitted_units += units
+            self._queue.append((write, args, units))
             return
         self._call(write, args)
 
@@ -442,7 +467,7 @@ class McapRecorder:
             self._fail(exc)
 
     @staticmethod
-    def _run(ref: weakref.ref, q: deque, stop: threading.Event) -> None:
+    def _run(ref: weakref.ref, q: deque, stop: threading.Event, written: list[int]) -> None:
         """The background thread: write what is queued, in order, then flush if due.
 
         It holds the recorder weakly: a recorder dropped without :meth:`close` (its file
@@ -453,8 +478,9 @@ class McapRecorder:
             if rec is None:
                 return
             while q:
-                write, args = q.popleft()
+                write, args, units = q.popleft()
                 rec._call(write, args)
+                written[0] += units
             if stopping or rec.closed:
                 return
             rec._call(rec.writer.maybe_flush, ())
