@@ -15,6 +15,9 @@ clock, ``record_path``) for ``--window`` s of ticking, then SIGINT, and measures
 * the machine load (``/proc/loadavg``) before each run: the machine is shared, figures on a
   loaded machine are depressed and labelled so.
 
+Rows: ``new`` (this checkout), ``old`` (``--against``), ``off`` (``--unrecorded``: this
+checkout without recording; its rate is the summary's ticks over the window).
+
 ``--against DIR`` runs the same with the package in DIR (e.g. a ``git worktree add
 /tmp/old main`` of the previous version, sharing this venv) as the baseline, alternating
 new and old run by run, so both see the same load; ratios new/old are printed.
@@ -90,26 +93,28 @@ class DiagnosticsProbe:
         self._ctx.try_shutdown()
 
 
-def run_once(src: str | None, n: int, window: float, out: Path, probe: DiagnosticsProbe,
-             priority: int) -> dict:
-    """One node run of the package in ``src`` (None: the installed one)."""
+def run_once(src: str | None, n: int, window: float, out: Path | None,
+             probe: DiagnosticsProbe, priority: int, workdir: Path) -> dict:
+    """One node run of the package in ``src`` (None: the installed one), recording to
+    ``out`` (None: not recording)."""
     from xbridge_ros.recording import read_recording
 
     names = "[" + ",".join(f"m{i}" for i in range(n)) + "]"
     env = dict(os.environ)
     if src:
         env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
-    args = ["-p", f"muscles:={names}", "-p", "per_muscle_topics:=false", "-p",
-            f"record_path:={out}", "-p", "initial_activation:=1.0"]
-    if n == 1:
-        args = ["-p", f"record_path:={out}", "-p", "initial_activation:=1.0"]
+    args = ["-p", "initial_activation:=1.0"]
+    if n > 1:
+        args += ["-p", f"muscles:={names}", "-p", "per_muscle_topics:=false"]
+    if out is not None:
+        args += ["-p", f"record_path:={out}"]
     if priority:
         args += ["-p", f"tick_thread_priority:={priority}"]
     before = load()
     # (cwd: the output's directory, not a checkout: `python -c` puts the cwd first on
     # sys.path, before PYTHONPATH)
     proc = subprocess.Popen([sys.executable, "-c", NODE, "--ros-args", *args], env=env,
-                            cwd=out.parent, stdout=subprocess.DEVNULL,
+                            cwd=workdir, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
     ready = threading.Event()
@@ -142,17 +147,18 @@ def run_once(src: str | None, n: int, window: float, out: Path, probe: Diagnosti
     log = "".join(lines)
     m = re.search(r"summary: ticks=(\d+)", log)
     summary_ticks = int(m.group(1)) if m else -1
-    rec = read_recording(out, topics=lambda t: t.endswith("/applied"))
-    applied = next((v for k, v in rec.messages.items() if k.endswith("/applied")), [])
-    if len(applied) > 1:
-        span_s = (applied[-1][0] - applied[0][0]) / 1e9
+    if out is None:  # not recording: the summary's ticks over the window
+        n_applied, span_s, size, complete = summary_ticks, t1 - t0, 0, True
     else:
-        span_s = float("nan")
-    size = out.stat().st_size if out.is_file() else sum(
-        p.stat().st_size for p in out.rglob("*") if p.is_file())
-    return {"load": before, "rc": rc, "ticks": len(applied),
-            "rate_hz": len(applied) / span_s if span_s > 0 else float("nan"),
-            "lost_ticks": summary_ticks - len(applied), "complete": not rec.truncated,
+        rec = read_recording(out, topics=lambda t: t.endswith("/applied"))
+        applied = next((v for k, v in rec.messages.items() if k.endswith("/applied")), [])
+        n_applied, complete = len(applied), not rec.truncated
+        span_s = (applied[-1][0] - applied[0][0]) / 1e9 if n_applied > 1 else float("nan")
+        size = out.stat().st_size if out.is_file() else sum(
+            p.stat().st_size for p in out.rglob("*") if p.is_file())
+    return {"load": before, "rc": rc, "ticks": n_applied,
+            "rate_hz": n_applied / span_s if span_s > 0 else float("nan"),
+            "lost_ticks": summary_ticks - n_applied, "complete": complete,
             "stuck": "stuck" in log, "stop_s": stop_s, "rss0": rss0, "rss1": rss1,
             "rss_growth_mb_per_min": (rss1 - rss0) / max(1e-9, t1 - t0 - min(2.0, window / 4))
             * 60, "diag_gap_s": probe.max_gap(t0 + 1.5, t1),
@@ -177,6 +183,8 @@ def main() -> int:
     ap.add_argument("--against", default=None, metavar="DIR",
                     help="a checkout of the baseline version (run with this venv)")
     ap.add_argument("--tick-priority", type=int, default=0)
+    ap.add_argument("--unrecorded", action="store_true",
+                    help="also run the new code without recording (the rate to compare)")
     args = ap.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -191,12 +199,14 @@ def main() -> int:
             k = 0
             for _ in range(args.repeat):
                 for n in counts:
-                    for label, src in (("new", None), ("old", args.against)):
-                        if label == "old" and not args.against:
+                    for label, src in (("new", None), ("old", args.against), ("off", None)):
+                        if (label == "old" and not args.against) or (
+                                label == "off" and not args.unrecorded):
                             continue
                         k += 1
-                        r = run_once(src, n, args.window, Path(tmp) / f"run{k}.mcap", probe,
-                                     args.tick_priority)
+                        out = None if label == "off" else Path(tmp) / f"run{k}.mcap"
+                        r = run_once(src, n, args.window, out, probe, args.tick_priority,
+                                     Path(tmp))
                         show(label, n, r)
                         results.setdefault((label, n), []).append(r)
     finally:

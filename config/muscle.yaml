@@ -13,7 +13,8 @@
     initial_length_nm: 1160.0   # length and length command at start and after ~/reset, nm
     initial_activation: 0.0     # activation at start and after ~/reset, 0..1
     cross_section_area_m2: 0.0  # 0 = force as stress N m^-2; > 0 = force in N
-    qos_depth: 10               # KEEP_LAST depth of all topics (read-only)
+    qos_depth: 10               # KEEP_LAST depth of the output topics (read-only)
+    qos_command_depth: 1000     # KEEP_LAST depth of the command subscriptions; lost ones are counted (read-only)
     qos_reliability: reliable   # reliable | best_effort (read-only)
     qos_command_reliability: reliable  # of the command subscriptions; best-effort publishers get a twin (read-only)
     timed_command_interpolation: hold  # muscle_commands (stamped): hold | linear (read-only)

@@ -176,10 +176,7 @@ def test_a_recorded_muscle_set_replays_bit_identically(ros_context, spinner, tmp
     rec, info, result = replay_file(run, verify_outputs=True)
     assert [m.name for m in info.muscles] == MUSCLES and result.n_ticks == 20
     devs, _ = verify(rec, info, result)
-    # the per-muscle topics (4 per muscle, 2 spindle rates), then the same from the
-    # recorded muscle_states (length, force) and muscle_activity (bound fraction, slack,
-    # spindle rates)
-    assert len(devs) == 2 * (4 * 3 + 2) and all(d.mismatches == 0 for d in devs), devs
+    assert len(devs) == 4 * 3 + 2 and all(d.mismatches == 0 for d in devs), devs
     assert xbridge(["replay", str(run), "--verify", "--out", str(tmp_path / "o.csv")]) == 0
     header = (tmp_path / "o.csv").read_text().splitlines()[0]
     assert "c.spindle/ia_rate" in header and "b.force" in header

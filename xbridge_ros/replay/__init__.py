@@ -511,7 +511,9 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
     series = [(key, info.output_topics[key], rec.messages[info.output_topics[key]],
                result.outputs[key], _base_key(key, info.muscles) == "slack")
               for key in info.output_keys]
-    if info.state_topics:  # the recorded muscle_states / muscle_activity
+    if info.state_topics and not info.output_keys:
+        # no per-muscle topics (several muscles without per_muscle_topics): the recorded
+        # muscle_states / muscle_activity are what the node published
         from .states import state_series
 
         muscles = ([(f"{m.name}/", m.driver_config) for m in info.muscles] if info.muscles

@@ -3,8 +3,9 @@
 muscle_node records its stamped outputs of all muscles as it publishes them
 (sensor_msgs/JointState, metadata ``state_topics``; see
 :mod:`xbridge_ros.recording.recorder`). A node of several muscles without
-``per_muscle_topics`` publishes nothing else, and then they are all :func:`verify
-<xbridge_ros.replay.verify>` has: per muscle ``<name>/force`` (``effort``),
+``per_muscle_topics`` publishes nothing else, and then they are what :func:`verify
+<xbridge_ros.replay.verify>` compares (where the per-muscle topics are recorded, it
+compares those, which hold the same values): per muscle ``<name>/force`` (``effort``),
 ``<name>/length_m`` (``position``: the fibre length, ``n_half_sarcomeres_in_series`` x
 ``hs_length`` x 1e-9, or fibre + tendon in mtu mode, computed from the re-simulated
 outputs exactly as the node computes it), ``<name>/bound_fraction``, ``<name>/slack`` and,
