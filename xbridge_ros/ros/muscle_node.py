@@ -32,8 +32,9 @@ tick copies: both atomic under the GIL).
 Command holding (the sentence of the docs): every model step of a tick uses the
 commands (activation or calcium, length, MTU length or force, gammas) of the latest
 valid messages received before that tick started; a message arriving while a tick
-runs takes effect at the next tick. Up to ``qos_depth`` messages per polled topic wait
-between two ticks (KEEP_LAST: a faster stream loses its oldest ones).
+runs takes effect at the next tick. Up to ``qos_command_depth`` messages per polled topic
+wait between two ticks (KEEP_LAST: a faster stream loses its oldest ones, and the gaps in
+each publisher's sequence numbers are counted as ``lost_commands``).
 
 Recording hooks: objects added with :meth:`MuscleNode.add_recorder` receive every
 received command, every applied :class:`~xbridge_ros.runtime.scheduler.TickRecord` and every
@@ -61,6 +62,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
@@ -208,6 +210,12 @@ class MuscleNode(Node):
         self._lock = threading.RLock()
         #: Command subscriptions whose messages the ticks take (:meth:`take_commands`).
         self._polled: list[Any] = []
+        #: (polled subscription, publisher gid) -> the last publication sequence number
+        #: taken: a gap is a lost command (DDS history overflow or transport loss)
+        self._last_seq: dict[tuple[int, bytes], int] = {}
+        #: Command messages lost before the node took them (sequence gaps per publisher
+        #: on the polled command topics), since start.
+        self.lost_commands = 0
         #: The exception that stopped the tick thread, or None.
         self.tick_error: BaseException | None = None
         try:
@@ -232,7 +240,8 @@ class MuscleNode(Node):
                 f"be one of {', '.join(_RELIABILITY)}")
         # commands: best effort by default, which every publisher reaches (a reliable
         # subscription misses best-effort publishers)
-        cmd_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(v["qos_depth"]),
+        cmd_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                             depth=int(v["qos_command_depth"]),
                              reliability=_RELIABILITY[v["qos_command_reliability"]],
                              durability=DurabilityPolicy.VOLATILE)
         self._recorders: list[MuscleRecorder] = []
@@ -334,8 +343,9 @@ class MuscleNode(Node):
 
         self._recording = RecordingControl(
             self, loop, initial_activation=float(v["initial_activation"]), qos=qos,
-            outputs={key: self.resolve_topic_name(key) for key in self._record_keys},
-            locked=self._locked)
+            # the per-muscle topics are recorded where the node publishes them
+            outputs={key: self.resolve_topic_name(key) for key in self._record_keys}
+            if per_muscle else {}, locked=self._locked)
         if v["record_path"]:
             try:
                 self._recording.start(v["record_path"])
@@ -368,6 +378,20 @@ class MuscleNode(Node):
         with self._lock:
             if recorder in self._recorders:
                 self._recorders.remove(recorder)
+
+    def record_diagnostics(self, msg: Any) -> None:
+        """Hand a ``/diagnostics`` message the node publishes to the recorders (node
+        health, once a second)."""
+        recs = [r for r in self._recorders if hasattr(r, "on_diagnostics")]
+        if recs:
+            data, t_ns = serialize_message(msg), self._clock.now().nanoseconds
+            for r in recs:
+                r.on_diagnostics(t_ns, data)
+
+    @property
+    def is_recording(self) -> bool:
+        """Whether a recorder is attached."""
+        return bool(self._recorders)
 
     # --------------------------------------------------------------- commands
     def hold_command(self, i: int, topic: str, value: float) -> None:
@@ -493,12 +517,24 @@ class MuscleNode(Node):
         dispatch per message (20 000 messages/s: 15 against 42 us each, measured here).
         Returns the messages taken."""
         n = 0
+        last = self._last_seq
         with self._lock:  # the ticks hold it already (re-entrant)
             for sub in self._polled:
-                take, typ, got = sub.handle.take_message, sub.msg_type, []
+                take, typ, got, sid = sub.handle.take_message, sub.msg_type, [], id(sub)
                 with sub.handle:
                     while (m := take(typ, True)) is not None:
                         got.append(m[0])
+                        # a gap in a publisher's sequence numbers: commands lost in the
+                        # DDS history (KEEP_LAST qos_command_depth) or the transport
+                        info = m[1]
+                        seq = info.get("publication_sequence_number")
+                        if seq:  # (None or 0 where the middleware does not say)
+                            gid = info.get("publisher_gid")
+                            key = (sid, gid["data"] if gid else b"")
+                            prev = last.get(key)
+                            if prev is not None and seq > prev + 1:
+                                self.lost_commands += seq - prev - 1
+                            last[key] = seq
                 if got:
                     sub.callback(got)
                     n += len(got)
@@ -641,9 +677,15 @@ class MuscleNode(Node):
                 pub.publish(msg)
         self._state_out.publish(values)
         if self._recorders:
-            out = dict(zip(self._record_keys, (v for mv in values for v in mv)))
+            out = None
             for rec in self._recorders:
-                rec.on_outputs(now_ns, out)
+                if getattr(rec, "records_outputs", True):
+                    if out is None:
+                        out = dict(zip(self._record_keys, (v for mv in values for v in mv)))
+                    rec.on_outputs(now_ns, out)
+                on_states = getattr(rec, "on_states", None)
+                if on_states is not None:  # muscle_states, muscle_activity as published
+                    on_states(now_ns, *self._state_out.encoded())
 
     # ------------------------------------------------------------------ reset
     def reset_muscle(self) -> int:
@@ -865,12 +907,23 @@ class MuscleNode(Node):
                 f"max_steps_per_tick={self.max_steps_per_tick} "
                 f"clock_jumps_back={sched.clock_jumps_back} "
                 f"rejected_commands={self.rejected_commands} "
+                f"lost_commands={self.lost_commands} "
                 f"tick_interval_us_median={med} tick_interval_us_p99={pct(iv, 0.99)} "
                 f"tick_interval_us_max={max(iv) / 1e3 if iv else math.nan:.1f} "
                 f"tick_jitter_us_median={pct(jitter, 0.5)} "
                 f"tick_jitter_us_p99={pct(jitter, 0.99)} "
                 f"tick_work_us_median={pct(work, 0.5)} "
-                f"tick_work_us_p99={pct(work, 0.99)}")
+                f"tick_work_us_p99={pct(work, 0.99)}"
+                f"{self._recording_summary()}")
+
+    def _recording_summary(self) -> str:
+        """`` recording_dropped_ticks=... recording_dropped_messages=...`` (the writer fell
+        behind; "" when nothing was dropped or nothing recorded)."""
+        st = self._recording.status()
+        if not (st.get("dropped_ticks") or st.get("dropped_messages")):
+            return ""
+        return (f" recording_dropped_ticks={st['dropped_ticks']} "
+                f"recording_dropped_messages={st['dropped_messages']}")
 
     def destroy_node(self) -> None:
         """Stop the tick thread (it publishes), then destroy the node's entities."""

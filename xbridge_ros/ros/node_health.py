@@ -59,6 +59,7 @@ class NodeHealth:
     def _counters(self) -> dict[str, int]:
         n = self._node
         return {"ticks": n.ticks, "skipped": n.skipped_steps, "rejected": n.rejected_commands,
+                "lost": getattr(n, "lost_commands", 0),
                 "unconverged": n.unconverged_steps, "caught_up": n.caught_up_ticks}
 
     def _on_timer(self) -> None:
@@ -72,9 +73,13 @@ class NodeHealth:
             self._check_duplicates()
         now = time.monotonic()
         counters = self._counters()
-        if self._pub is not None and self._pub.get_subscription_count():
+        subscribed = self._pub is not None and self._pub.get_subscription_count()
+        if subscribed or (self._pub is not None and node.is_recording):
             with node.lock:  # consistent reads of the loop between ticks
-                self._pub.publish(self._message(counters, now - self._last_t))
+                msg = self._message(counters, now - self._last_t)
+                if subscribed:
+                    self._pub.publish(msg)
+                node.record_diagnostics(msg)  # the recording holds it as published
         self._last, self._last_t = counters, now
 
     def _check_duplicates(self) -> None:
@@ -103,11 +108,14 @@ class NodeHealth:
             if rate_hz < 0.95 * want_hz and not node.use_sim_time:
                 why.append(f"tick rate {rate_hz:.0f} Hz < 95 % of {want_hz:g} Hz")
             for key, text in (("skipped", "steps skipped"), ("rejected", "commands rejected"),
+                              ("lost", "commands lost before the node took them"),
                               ("unconverged", "solver steps not converged")):
                 if d[key]:
                     why.append(f"{d[key]} {text}")
             if rec["failed"]:
                 why.append(rec["failed"])
+            if rec.get("dropped_ticks"):
+                why.append(f"recording dropped {rec['dropped_ticks']} ticks (writer behind)")
             if why:
                 level = DiagnosticStatus.WARN
         fqn = node.get_fully_qualified_name()
@@ -121,10 +129,14 @@ class NodeHealth:
                     _kv("max_steps_per_tick", node.max_steps_per_tick),
                     _kv("tick_scheduling", node.tick_priority or "normal"),
                     _kv("rejected_commands", c["rejected"]),
+                    _kv("lost_commands", c["lost"]),
                     _kv("unconverged_steps", c["unconverged"]),
                     _kv("recording", rec["state"]), _kv("recording_path", rec["path"]),
                     _kv("recording_bytes", rec["bytes"]),
-                    _kv("recording_messages", rec["messages"])])
+                    _kv("recording_messages", rec["messages"]),
+                    _kv("recording_queued", rec.get("queued", 0)),
+                    _kv("recording_dropped_ticks", rec.get("dropped_ticks", 0)),
+                    _kv("recording_dropped_messages", rec.get("dropped_messages", 0))])
         out = [status]
         for m, values in zip(node.loop.muscles, node.last_outputs):
             label = m.name or node.get_name()
