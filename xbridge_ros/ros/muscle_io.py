@@ -9,9 +9,11 @@ the node's clock (``/clock`` under ``use_sim_time``):
   ``n_half_sarcomeres_in_series`` x half-sarcomere length, in length and force mode; the
   muscle-tendon length, fibre + tendon, in mtu mode), ``velocity`` = lengthening velocity
   in m/s (the change of that length over the model time since the previous published
-  state; 0 for the first state after start or reset), ``effort`` = force as the per-muscle
-  ``force`` topic gives it (N when ``cross_section_area_m2`` > 0 and always in mtu mode,
-  else stress in N m^-2).
+  state; 0 for the first state after start or reset), ``effort`` = force in N for every
+  muscle (REP 103): the per-muscle ``force`` of a muscle with ``cross_section_area_m2`` > 0
+  (always in mtu mode), else its stress times :data:`DEFAULT_AREA_M2` (a muscle without an
+  area of its own is given that documented one here; its per-muscle ``force`` topic goes
+  on carrying the stress in N m^-2, as docs/muscle_node.md says).
 * ``muscle_activity``: one entry per muscle and quantity, ``name`` = ``<muscle>/<quantity>``
   and the value in ``position``: ``bound_fraction`` (fraction of myosin heads bound),
   ``slack`` (1.0 slack, 0.0 not), and with a spindle ``ia_rate`` and ``ii_rate``
@@ -48,6 +50,37 @@ ARRAY_COMMANDS = {"activations": "activation", "length_cmds": "length_cmd",
                   "mtu_length_cmds": "mtu_length_cmd", "force_cmds": "force_cmd"}
 #: Minimum time between two warnings about one array topic, s.
 WARN_INTERVAL_S = 1.0
+#: The cross-section area, m^2 (1 cm^2), that ``muscle_states``' ``effort`` gives a muscle
+#: whose ``cross_section_area_m2`` is 0, so that effort is in N for every muscle: at the
+#: thesis preset's isometric stress of about 1.62e5 N m^-2 a fully active muscle pulls
+#: about 16 N (a small mammalian muscle; the cat soleus is of this order).
+DEFAULT_AREA_M2 = 1e-4
+#: How many names :func:`short_list` lists.
+SHORT_LIST_N = 5
+
+
+def short_list(names: Sequence[str], n: int = SHORT_LIST_N) -> str:
+    """A few of ``names`` and their count, for a one-line message (``a, b, c, ... (1000)``)."""
+    names = list(names)
+    if len(names) <= n:
+        return ", ".join(names)
+    return f"{', '.join(names[:n])}, ... ({len(names)} in all)"
+
+
+def own_profile(qos: Any) -> Any:
+    """A copy of a QoSProfile (anything else as it is): rclpy applies a topic's
+    ``qos_overrides.<topic>.*`` parameters to the profile object it is given, in place,
+    so an entity created from a shared profile would carry the overrides of every topic
+    created before it."""
+    from rclpy.qos import QoSProfile
+
+    if not isinstance(qos, QoSProfile):
+        return qos
+    return QoSProfile(
+        history=qos.history, depth=qos.depth, reliability=qos.reliability,
+        durability=qos.durability, lifespan=qos.lifespan, deadline=qos.deadline,
+        liveliness=qos.liveliness, liveliness_lease_duration=qos.liveliness_lease_duration,
+        avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
 
 
 def stamp(t_ns: int) -> Time:
@@ -89,6 +122,11 @@ class MuscleStateOutputs:
         # SI length: fibre (n_hs x hs_length) in length and force mode, fibre + tendon in mtu
         self._mtu = np.flatnonzero([m.config.mode == "mtu" for m in muscles])  # indices
         self._scale = np.array([m.config.n_half_sarcomeres_in_series * 1e-9 for m in muscles])
+        # effort in N: force x 1 where the muscle has an area (its force is in N already),
+        # else stress x DEFAULT_AREA_M2 (several muscles: their areas are fixed at start-up;
+        # one muscle's may change at runtime, so it is looked at every time)
+        self._muscles = muscles
+        self._effort_scale = self._areas_scale() if n > 1 else None
         # muscle_activity: per output key, (positions in the message, muscle indices)
         names: list[str] = []
         slots: dict[str, tuple[list[int], list[int]]] = {}
@@ -109,6 +147,9 @@ class MuscleStateOutputs:
         self._prev: list | None = None
         self._latest: list | None = None
         self._reset: set[int] = set()
+
+    def _areas_scale(self) -> np.ndarray:
+        return np.array([1.0 if m.area_m2 > 0 else DEFAULT_AREA_M2 for m in self._muscles])
 
     def forget(self, index: int | None = None) -> None:
         """After a reset: the next velocity of that muscle (None: of every muscle) is 0."""
@@ -149,8 +190,9 @@ class MuscleStateOutputs:
             vel = (pos - self._lengths(self._prev)) / dt
             if reset:
                 vel[list(reset)] = 0.0
-        force = output_column(values, self._keys, "force")
-        self._pub.publish(self._states.encode(t_ns, pos, vel, force))
+        scale = self._effort_scale if self._effort_scale is not None else self._areas_scale()
+        effort = output_column(values, self._keys, "force") * scale
+        self._pub.publish(self._states.encode(t_ns, pos, vel, effort))
 
     def _emit_activity(self) -> None:
         values, t_ns = self._latest[0], self._latest[1]

@@ -75,7 +75,7 @@ from ..runtime.scheduler import TickRecord
 from ..runtime.throttle import ThrottledReporter
 from ..runtime.ticker import WallTicker
 from ..runtime.timed import TimedCommands
-from .muscle_io import ArrayCommands, MuscleStateOutputs, StampedCommands
+from .muscle_io import ArrayCommands, MuscleStateOutputs, StampedCommands, own_profile
 from .muscle_parameters import (
     EXECUTORS,
     MUSCLE_PARAMETERS,
@@ -156,6 +156,18 @@ class MuscleNode(Node):
             if destroy_on_error:  # the executable exits instead (see node_process)
                 self.destroy_node()
             raise
+
+    def create_publisher(self, msg_type: Any, topic: str, qos_profile: Any,
+                         **kwargs: Any) -> Any:
+        """rclpy's, each publisher with a QoS profile of its own (:func:`own_profile`: a
+        ``qos_overrides./force.publisher.*`` override must not reach the other topics)."""
+        return super().create_publisher(msg_type, topic, own_profile(qos_profile), **kwargs)
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Any,
+                            qos_profile: Any, **kwargs: Any) -> Any:
+        """rclpy's, each subscription with a QoS profile of its own (see create_publisher)."""
+        return super().create_subscription(msg_type, topic, callback,
+                                           own_profile(qos_profile), **kwargs)
 
     # ------------------------------------------------------------------ set-up
     def _setup(self) -> None:

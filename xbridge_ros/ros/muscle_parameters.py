@@ -94,8 +94,10 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
         range=(0.0, 1.0)),
     ParameterSpec(
         'cross_section_area_m2', 0.0,
-        '0 = publish force as stress, N m^-2; > 0 = publish stress * area, N; may change at '
-        'runtime',
+        'fibre cross-section area, m^2: > 0 = the per-muscle force topic is stress * area, N; '
+        '0 = that topic is the stress, N m^-2 (muscle_states effort is in N either way: '
+        'stress * 1e-4 m^2 for a muscle without an area); may change at runtime (one muscle, '
+        'length mode)',
         range=(0.0, 1.0),
         read_only=False),
     ParameterSpec(

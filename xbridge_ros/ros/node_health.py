@@ -5,9 +5,10 @@
 
 * publishes a ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics`` (the topic
   ``rqt_robot_monitor`` and the diagnostic aggregator read) with one status for the node
-  (``<node>: muscle loop``: achieved tick rate, tick jitter p99, ticks and steps, skipped
+  (``<node name>: muscle loop``, the node's name without namespace as diagnostic_updater
+  writes it, the fully qualified name in ``hardware_id``: achieved tick rate, tick jitter p99, ticks and steps, skipped
   and caught-up steps, rejected commands, non-converged solver steps, recording state and
-  bytes written) and one per muscle (``<node>: muscle <name>``: slack, bound fraction,
+  bytes written) and one per muscle (``<node name>: muscle <name>``: slack, bound fraction,
   held commands); levels: WARN when the tick rate is below 95 % of ``publish_rate_hz``,
   steps were skipped, commands rejected or solver steps did not converge in the last
   period, or a recording stopped on an error; ERROR when the tick thread failed;
@@ -110,9 +111,11 @@ class NodeHealth:
                 why.append(rec["failed"])
             if why:
                 level = DiagnosticStatus.WARN
-        fqn = node.get_fully_qualified_name()
+        # status names as diagnostic_updater writes them: "<node name>: <task>" (the node
+        # name without namespace or leading slash); the namespace is in hardware_id
+        fqn, prefix = node.get_fully_qualified_name(), node.get_name()
         status = DiagnosticStatus(
-            level=level, name=f"{fqn}: muscle loop", hardware_id=fqn,
+            level=level, name=f"{prefix}: muscle loop", hardware_id=fqn,
             message="; ".join(why) if why else "running",
             values=[_kv("tick_rate_hz", rate_hz), _kv("publish_rate_hz", want_hz),
                     _kv("tick_jitter_p99_us", node.jitter_p99_us()),
@@ -135,7 +138,7 @@ class NodeHealth:
             kv += [_kv(f"held_{k}", v) for k, v in m.commands.values.items()]
             slack = bool(values) and bool(values[m.output_keys.index("slack")])
             out.append(DiagnosticStatus(
-                level=DiagnosticStatus.OK, name=f"{fqn}: muscle {label}", hardware_id=fqn,
+                level=DiagnosticStatus.OK, name=f"{prefix}: muscle {label}", hardware_id=fqn,
                 message="slack" if slack else "taut" if values else "no step yet",
                 values=kv))
         return DiagnosticArray(header=_header(node), status=out)

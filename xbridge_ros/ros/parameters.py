@@ -125,3 +125,106 @@ def undeclared_overrides(node: Any, known: Sequence[str] = ()) -> list[str]:
     # offers no public accessor; this is read-only use of rclpy's own field.
     given = getattr(node, "_parameter_overrides", {}) or {}
     return sorted(n for n in given if not node.has_parameter(n) and n not in known)
+
+
+# ------------------------------------------------------------------------ docs
+#: The lines that enclose a generated parameter table in a Markdown file.
+TABLE_BEGIN = ("<!-- parameter table {name}: generated from the ParameterSpec table by "
+               "scripts/parameter_docs.py; edit the table in the code, not here -->")
+TABLE_END = "<!-- end of parameter table {name} -->"
+
+
+def _md_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        short = f"{value:g}"  # 1e+06, 0.001; a decimal point where it has no exponent
+        if float(short) != value:
+            return repr(value)
+        return short if "e" in short or "." in short or "n" in short else repr(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(map(str, value)) + "]"
+    if isinstance(value, str):
+        return f"`{value}`" if value else '""'
+    return str(value)
+
+
+def _md_type(value: Any) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "int"
+    if isinstance(value, float):
+        return "double"
+    if isinstance(value, list):
+        return "string array"
+    return "string"
+
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def markdown_table(specs: Iterable[ParameterSpec], per_muscle: Sequence[str] | None = None,
+                   extra_rows: Sequence[Sequence[str]] = ()) -> str:
+    """The Markdown table of a parameter table (one row per spec, in table order).
+
+    Args:
+        specs: the specs.
+        per_muscle: names a muscle of ``muscles`` also takes as ``<muscle>.<name>``
+            (a column of its own); None = no such column.
+        extra_rows: further rows, cells as text (e.g. rclpy's own ``use_sim_time``).
+    """
+    head = ["name", "type, default", "range, constraints", "runtime"]
+    if per_muscle is not None:
+        head.append("per muscle")
+    head.append("meaning")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in specs:
+        rng = []
+        if s.range is not None:
+            rng.append(f"[{_md_value(s.range[0])}, {_md_value(s.range[1])}]")
+        if s.constraints:
+            rng.append(s.constraints)
+        row = [f"`{s.name}`", f"{_md_type(s.default)}, {_md_value(s.default)}",
+               "; ".join(rng), "read-only" if s.read_only else "yes"]
+        if per_muscle is not None:
+            row.append("yes" if s.name in per_muscle else "")
+        row.append(s.description)
+        lines.append("| " + " | ".join(_md_cell(c) for c in row) + " |")
+    for extra in extra_rows:
+        lines.append("| " + " | ".join(_md_cell(c) for c in extra) + " |")
+    return "\n".join(lines)
+
+
+def replace_table(text: str, name: str, table_md: str) -> str:
+    """``text`` with the generated table ``name`` (between :data:`TABLE_BEGIN` and
+    :data:`TABLE_END`) replaced by ``table_md``.
+
+    Raises:
+        ValueError: the markers of ``name`` are missing or out of order.
+    """
+    begin, end = TABLE_BEGIN.format(name=name), TABLE_END.format(name=name)
+    i, j = text.find(begin), text.find(end)
+    if i < 0 or j < i:
+        raise ValueError(f"no generated parameter table {name!r} (markers {begin!r} ... "
+                         f"{end!r})")
+    return text[:i] + begin + "\n" + table_md + "\n" + text[j:]
+
+
+def documented_tables() -> dict[str, tuple[str, str]]:
+    """Every generated parameter table of the docs: name -> (doc path relative to the
+    repository root, the Markdown table the code's ParameterSpec table gives)."""
+    from .muscle_parameters import MUSCLE_PARAMETERS, PER_MUSCLE
+    from .protocol_player import PARAMETERS as PLAYER_PARAMETERS
+
+    sim = ("`use_sim_time`", "bool, false", "", "read-only in effect (a change is refused)")
+    return {
+        "muscle_node": ("docs/muscle_node.md", markdown_table(
+            MUSCLE_PARAMETERS.values(), per_muscle=PER_MUSCLE,
+            extra_rows=[sim + ("", "rclpy's own: run on `/clock`")])),
+        "protocol_player": ("docs/protocol_player.md", markdown_table(
+            PLAYER_PARAMETERS.values(),
+            extra_rows=[("`use_sim_time`", "bool, false", "", "read-only",
+                         "rclpy's own: time the playback on `/clock`")])),
+    }
