@@ -87,7 +87,10 @@ def test_three_muscles_in_one_node_match_the_offline_loop_with_stamped_states(
     assert list(last.name) == MUSCLES
     assert last.header.stamp.sec * 10**9 + last.header.stamp.nanosec == t + 30 * 3 * 10**6
     assert last.position[0] == pytest.approx(want[0][3] * 1e-9, rel=1e-12)  # fibre length, m
-    assert list(last.effort) == [want[0][0], want[1][0], want[2][0]]
+    # effort in N: a and c have no area (their force topics are stresses), b has 1e-4 m^2
+    from xbridge_ros.ros.muscle_io import DEFAULT_AREA_M2
+    assert list(last.effort) == [want[0][0] * DEFAULT_AREA_M2, want[1][0],
+                                 want[2][0] * DEFAULT_AREA_M2]
     assert last.velocity[2] < 0  # c shortens against its load
     names = list(activity[-1].name)
     assert names[:2] == ["a/bound_fraction", "a/slack"] and len(names) == 6
@@ -96,12 +99,12 @@ def test_three_muscles_in_one_node_match_the_offline_loop_with_stamped_states(
     while not diags and time.monotonic() < end:
         time.sleep(0.05)
     status = {s.name: s for s in diags[-1].status}
-    loop_status = status["/limb/muscle: muscle loop"]
+    loop_status = status["muscle: muscle loop"]
     values = {kv.key: kv.value for kv in loop_status.values}
     assert values["rejected_commands"] == "2" and values["recording"] == "off"
     assert int(values["ticks"]) >= 30 and "steps" in values and "tick_jitter_p99_us" in values
-    assert {"/limb/muscle: muscle a", "/limb/muscle: muscle c"} <= set(status)
-    held = {kv.key: kv.value for kv in status["/limb/muscle: muscle c"].values}
+    assert {"muscle: muscle a", "muscle: muscle c"} <= set(status)
+    held = {kv.key: kv.value for kv in status["muscle: muscle c"].values}
     assert held["held_force_cmd"] == "40000" and held["mode"] == "force"
     node.close()
     spinner.executor.remove_node(node)
