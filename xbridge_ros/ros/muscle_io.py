@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Time
 from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -72,8 +73,6 @@ def own_profile(qos: Any) -> Any:
     ``qos_overrides.<topic>.*`` parameters to the profile object it is given, in place,
     so an entity created from a shared profile would carry the overrides of every topic
     created before it."""
-    from rclpy.qos import QoSProfile
-
     if not isinstance(qos, QoSProfile):
         return qos
     return QoSProfile(
@@ -248,7 +247,7 @@ class ArrayCommands:
         reason = ""
         if len(data) != len(muscles):
             reason = (f"has {len(data)} values for {len(muscles)} muscles "
-                      f"({', '.join(m.name or 'muscle' for m in muscles)})")
+                      f"({short_list([m.name or 'muscle' for m in muscles])})")
         else:
             for m, value in zip(muscles, data):
                 try:
@@ -275,10 +274,12 @@ class StampedCommands:
     ``gamma_static``); the value is in ``position``, in that topic's unit;
     ``header.stamp`` is the node-clock time the value is for. The step whose time reaches
     the stamp uses it (:mod:`xbridge_ros.runtime.timed`: ``hold``, or ``linear`` between
-    stamped samples). A message with an unknown name, a value a muscle refuses, fewer
-    positions than names, or a stamp more than ``max_lead_s`` ahead of the model is
-    rejected whole with a throttled warning; a stamp already passed applies at the next
-    step (throttled warning: the sender's clock or lead is off).
+    stamped samples). A message with an unknown or repeated name, a value a muscle
+    refuses, as many positions as names not, or a stamp more than ``max_lead_s`` ahead of
+    the model is rejected whole with a throttled warning, and the reason goes out on
+    ``muscle_commands/rejected`` (std_msgs/String, one message per rejected message,
+    unthrottled: a sender such as protocol_player counts them and fails); a stamp already
+    passed applies at the next step (throttled warning: the sender's clock or lead is off).
 
     Args:
         node: the MuscleNode (``hold_command`` records the values as received commands).
@@ -304,24 +305,38 @@ class StampedCommands:
             for topic in m.commands.topics:
                 key = f"{m.name}/{topic}" if m.name else topic
                 self._names[key] = (i, topic, m.commands.spec(topic).name)
+        self._known = short_list(sorted(self._names))
+        from std_msgs.msg import String
+
+        self._String = String
+        self._pub_rejected = node.create_publisher(
+            String, "muscle_commands/rejected",
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         node.subscribe_command(JointState, "muscle_commands", self._on_msg, qos, overrides)
 
     def _reject(self, why: str) -> None:
         self.rejected_total += 1
-        self._warn.report(f"rejected muscle_commands message: {why}; nothing applied "
-                          f"({self.rejected_total} rejected so far)")
+        text = (f"rejected muscle_commands message: {why}; nothing applied "
+                f"({self.rejected_total} rejected so far)")
+        self._warn.report(text)
+        if self._pub_rejected.get_subscription_count():
+            self._pub_rejected.publish(self._String(data=text))
 
     def _on_msg(self, msg: JointState) -> None:
         t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if len(msg.position) < len(msg.name):
+        if len(msg.position) != len(msg.name):
             self._reject(f"{len(msg.name)} names but {len(msg.position)} positions")
+            return
+        if len(set(msg.name)) != len(msg.name):
+            seen: set[str] = set()
+            twice = next(n for n in msg.name if n in seen or seen.add(n))
+            self._reject(f"name {twice!r} given more than once")
             return
         entries = []
         for name, value in zip(msg.name, msg.position):
             target = self._names.get(name)
             if target is None:
-                self._reject(f"unknown command {name!r} (known: "
-                             f"{', '.join(sorted(self._names))})")
+                self._reject(f"unknown command {name!r} (known: {self._known})")
                 return
             i, topic, _driver_name = target
             try:

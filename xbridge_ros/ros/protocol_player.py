@@ -61,6 +61,9 @@ __all__ = [
 ]
 
 NODE_NAME = "protocol_player"
+#: Stamped mode: how long the player listens for the muscle's rejections of its last
+#: messages once they are acknowledged, s.
+REJECTION_SETTLE_S = 0.3
 #: The two topics the player publishes (relative names), in tie-break order.
 TOPICS = ("activation", "length_cmd")
 #: Values of the ``publish_mode`` parameter.
@@ -506,6 +509,10 @@ class ProtocolPlayer:
         self._sub_timeout_s = float(v["subscriber_timeout_s"])
         self.ack_timeout_s = float(v["ack_timeout_s"])
         self.acked: bool | None = None
+        #: Stamped messages the muscle said it rejected (``muscle_commands/rejected``) and
+        #: the first reason it gave.
+        self.rejected = 0
+        self.first_rejection = ""
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(v["qos_depth"]),
                          reliability=reliability, durability=DurabilityPolicy.VOLATILE)
         self.length_topic = str(v["length_topic"])
@@ -521,8 +528,14 @@ class ProtocolPlayer:
             prefix = f"{v['stamped_muscle']}/" if v["stamped_muscle"] else ""
             self._stamped_names = {"activation": prefix + "activation",
                                    "length_cmd": prefix + self.length_topic}
+            from std_msgs.msg import String
+
             self._JointState = JointState
             self._stamped_pub = self.node.create_publisher(JointState, "muscle_commands", qos)
+            # muscle_node says why it rejected a stamped message here (one per message)
+            self._rejected_sub = self.node.create_subscription(
+                String, "muscle_commands/rejected", self._on_rejected,
+                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         try:
             self._pubs = {t: self.node.create_publisher(
                 Float64, self.length_topic if t == "length_cmd" else t, qos) for t in TOPICS}
@@ -587,6 +600,26 @@ class ProtocolPlayer:
                                   length_cmd_channel=v["length_cmd_channel"],
                                   length_name=str(v["length_topic"]).rstrip("/")
                                   .rsplit("/", 1)[-1])
+
+    def _on_rejected(self, msg: Any) -> None:
+        if not self.rejected:
+            self.first_rejection = msg.data
+        self.rejected += 1
+
+    @property
+    def stamped(self) -> bool:
+        """Whether the commands go out as stamped ``muscle_commands`` (``stamped_lead_s``)."""
+        return self._stamped_pub is not None
+
+    @property
+    def failed(self) -> str:
+        """Why the run failed although it was played ("" if it did not): the muscle
+        rejected stamped commands."""
+        if not self.rejected:
+            return ""
+        total = sum(self.sent.values())
+        return (f"the muscle rejected {self.rejected} of the {total} stamped command "
+                f"messages sent (first: {self.first_rejection})")
 
     @property
     def done(self) -> bool:
@@ -700,18 +733,30 @@ class ProtocolPlayer:
                 f"wall_s={wall:.3f}, rate_factor={self.rate_factor:g}, "
                 f"max_late_ms={self.max_late_ns / 1e6:.2f}, "
                 f"clock_jumps_back={self.clock_jumps_back}, "
-                f"acked={'n/a' if self.acked is None else str(self.acked).lower()}")
+                f"acked={'n/a' if self.acked is None else str(self.acked).lower()}"
+                + (f", rejected={self.rejected}" if self.stamped else ""))
 
     def flush(self, timeout_s: float = 1.0) -> bool:
         """Wait until reliable subscribers acknowledged every message (True if all did)."""
         from rclpy.duration import Duration
 
         ok, end = True, time.monotonic() + timeout_s
-        for p in self._pubs.values():
+        for p in [self._stamped_pub] if self._stamped_pub else self._pubs.values():
             left = max(0.0, end - time.monotonic())
             ok = p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and ok
         self.acked = ok
         return ok
+
+    def settle_rejections(self, timeout_s: float = REJECTION_SETTLE_S) -> None:
+        """Stamped mode, after :meth:`flush`: spin the node's executor for ``timeout_s`` so
+        that the muscle's rejections of the last messages arrive (the node rejects a
+        message when its executor takes it, after the DDS acknowledgement)."""
+        executor = self.node.executor
+        if not self.stamped or executor is None:
+            return
+        end = time.monotonic() + timeout_s
+        while (left := end - time.monotonic()) > 0:
+            executor.spin_once(timeout_sec=min(left, 0.05))
 
     def destroy(self) -> None:
         """Destroy the node."""
@@ -726,13 +771,20 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``protocol_player``: play, log a summary, exit.
 
     Returns 0 when the schedule was played (or a looping / running player was stopped
-    by SIGINT or SIGTERM), 2 for bad parameters or an unplayable source (one line on
-    stderr, no traceback). Signal handling as in muscle_node: the handlers only set a
+    by SIGINT or SIGTERM), 1 when it was played but the muscle rejected stamped commands
+    (``muscle_commands/rejected``; one line on stderr), 2 for bad parameters or an
+    unplayable source (one line on stderr, no traceback). Signal handling as in muscle_node: the handlers only set a
     flag; a second signal exits at once (shell: :func:`xbridge_ros.ros.node_process.run_node`).
     """
     from rclpy.executors import SingleThreadedExecutor
 
     from .node_process import run_node
+
+    players: list[ProtocolPlayer] = []
+
+    def make() -> ProtocolPlayer:
+        players.append(ProtocolPlayer(destroy_on_error=False))
+        return players[-1]
 
     def wait_acked(player: ProtocolPlayer) -> None:
         if player.done and not player.flush(player.ack_timeout_s):
@@ -740,18 +792,25 @@ def main(args: list[str] | None = None) -> int:
                 f"not every reliable subscriber acknowledged the last messages within "
                 f"ack_timeout_s={player.ack_timeout_s:g} s (DDS acknowledges on its heartbeat, "
                 f"so the data has usually arrived)")
+        if player.done:
+            player.settle_rejections()
 
     def log_summary(player: ProtocolPlayer) -> None:
         print(f"[{NODE_NAME}] {player.node.get_fully_qualified_name()} {player.summary()}",
               file=sys.stderr, flush=True)
+        if player.failed:
+            print(f"[{NODE_NAME}] error: {player.failed}", file=sys.stderr, flush=True)
 
-    return run_node(NODE_NAME, lambda: ProtocolPlayer(destroy_on_error=False),
+    code = run_node(NODE_NAME, make,
                     (PlayerError,), args=args,
                     ros_node=lambda player: player.node,
                     make_executor=lambda player: SingleThreadedExecutor(),
                     destroy=lambda player: player.destroy(), poll_s=STOP_POLL_S,
                     keep_spinning=lambda player: not player.done,
                     after_spin=wait_acked, on_exit=log_summary)
+    if code == 0 and players and players[0].failed:
+        return 1
+    return code
 
 
 if __name__ == "__main__":
