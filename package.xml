@@ -32,11 +32,12 @@
   <!-- the hopper body (body_node, xbridge experiment hopping) -->
   <exec_depend>python3-mujoco-pip</exec_depend>
   <exec_depend>python3-dask-distributed-pip</exec_depend>
+  <!-- protocol_player: rosbag2 bags in sqlite3 or with message compression -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-ruff-pip</test_depend>
-  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

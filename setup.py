@@ -85,6 +85,8 @@ setup(
             "ros-rmw-fastrtps-cpp",
             "ros-ament-index-python",
             "ros-geometry-msgs",
+            # protocol_player: rosbag2 bags in sqlite3 or with message compression
+            "rosbags>=0.10",
         ],
         "body": ["mujoco>=3.1"],
         "fast": ["numba>=0.59"],

@@ -17,6 +17,7 @@ python3-lz4-pip:
 python3-ruff-pip:
   debian: {pip: {packages: [ruff]}}
   ubuntu: {pip: {packages: [ruff]}}
+# protocol_player's sqlite3 and message-compressed rosbag2 bags (and the tests)
 python3-rosbags-pip:
   debian: {pip: {packages: [rosbags]}}
   ubuntu: {pip: {packages: [rosbags]}}

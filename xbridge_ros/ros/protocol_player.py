@@ -291,6 +291,9 @@ def schedule_from_mcap(path: str | Path, *, activation_channel: str = "",
 
     path = Path(path)
     length_name = length_name or "length_cmd"
+    if _needs_rosbags(path):
+        return _schedule_from_rosbags(path, activation_channel, length_cmd_channel,
+                                      length_name)
 
     def played(topic: str) -> bool:  # the candidates: only these are decoded and kept
         if topic in (activation_channel, length_cmd_channel):
@@ -329,6 +332,75 @@ def schedule_from_mcap(path: str | Path, *, activation_channel: str = "",
                   for topic, why in sorted(rec.skipped.items()))
     return Schedule(messages=msgs, duration_s=(end - t0) / 1e9,
                     source=f"recording {path}{note}", channels=chosen, notes=notes)
+
+
+def _needs_rosbags(path: Path) -> bool:
+    """Whether ``path`` is a rosbag2 bag the MCAP reader cannot take: sqlite3 storage, or
+    ``compression_mode: message`` (each message's bytes compressed on its own)."""
+    if path.suffix == ".db3" and path.is_file():
+        return True
+    meta = path / "metadata.yaml"
+    if not (path.is_dir() and meta.is_file()):
+        return False
+    import yaml
+
+    try:
+        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        storage = str(info.get("storage_identifier") or "mcap")
+        mode = str(info.get("compression_mode") or "").lower()
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return False  # the MCAP reader says what is wrong with it
+    return storage != "mcap" or mode == "message"
+
+
+def _schedule_from_rosbags(path: Path, activation_channel: str, length_cmd_channel: str,
+                           length_name: str) -> Schedule:
+    """:func:`schedule_from_mcap` of a sqlite3 or message-compressed rosbag2 bag, read with
+    the rosbags package (a ``.db3`` file: its bag directory)."""
+    from ..recording import RecordingError
+    from ..recording.cdr import decode_float64
+
+    try:
+        from rosbags.rosbag2 import Reader
+    except ImportError:
+        raise PlayerError(f"bag {path} is a sqlite3 or message-compressed rosbag2 bag: "
+                          f"reading it needs the Python package rosbags (pip install "
+                          f"rosbags; xbridge_ros's extra ros)") from None
+    bag = path.parent if path.suffix == ".db3" else path
+    try:
+        with Reader(bag) as reader:
+            types = {c.topic: c.msgtype for c in reader.connections}
+            chosen = {"activation": _pick_channel(types, "activation", activation_channel,
+                                                  path, False),
+                      "length_cmd": _pick_channel(types, length_name, length_cmd_channel,
+                                                  path, False)}
+            if chosen["activation"] == chosen["length_cmd"]:
+                raise PlayerError(f"activation and length_cmd both map to channel "
+                                  f"{chosen['activation']!r}")
+            topic_of = {v: k for k, v in chosen.items()}
+            order = {t: i for i, t in enumerate(TOPICS)}
+            conns = [c for c in reader.connections if c.topic in topic_of]
+            merged = []
+            for seq, (conn, t_ns, raw) in enumerate(reader.messages(connections=conns)):
+                topic = topic_of[conn.topic]
+                merged.append((int(t_ns), order[topic], seq, topic,
+                               decode_float64(bytes(raw))))
+            end = reader.end_time - 1 if reader.message_count else -1  # exclusive end
+    except PlayerError:
+        raise
+    except RecordingError as exc:  # a message that is no Float64 CDR
+        raise PlayerError(f"bag {path}: {str(exc).splitlines()[0]}") from None
+    except Exception as exc:  # rosbags' ReaderError and kin: one line
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise PlayerError(f"cannot read bag {path}: {text}") from None
+    if not merged:
+        raise PlayerError(f"recording {path} has no messages on {chosen['activation']!r} "
+                          f"or {chosen['length_cmd']!r}")
+    merged.sort()
+    t0 = merged[0][0]
+    msgs = tuple(ScheduledMessage((t - t0) / 1e9, topic, v) for t, _, _, topic, v in merged)
+    return Schedule(messages=msgs, duration_s=(max(end, merged[-1][0]) - t0) / 1e9,
+                    source=f"recording {path}", channels=chosen)
 
 
 # ----------------------------------------------------------------------- node
