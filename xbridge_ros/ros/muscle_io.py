@@ -68,6 +68,37 @@ def short_list(names: Sequence[str], n: int = SHORT_LIST_N) -> str:
     return f"{', '.join(names[:n])}, ... ({len(names)} in all)"
 
 
+def entity_name_problem(node: Any, muscles: Sequence[Any]) -> str:
+    """Why a muscle's name makes one of its topic or service names invalid (too long: the
+    middleware allows 255 characters less a prefix), in one line; "" if none does.
+    Checked before any entity is made, so the node can exit with that line instead of
+    rclpy's traceback from the middle of its set-up."""
+    from rclpy.exceptions import NameValidationException
+    from rclpy.expand_topic_name import expand_topic_name
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    node_name, namespace = node.get_name(), node.get_namespace()
+    for m in muscles:
+        if not m.name:
+            continue
+        names = [(f"~/{m.name}/reset", True)] + [
+            (f"{m.name}/{key}", False) for key in (*m.output_keys, *m.command_keys)]
+        for name, service in names:
+            full = name
+            try:
+                full = expand_topic_name(name, node_name, namespace)
+                validate_full_topic_name(full, is_service=service)
+            except NameValidationException as exc:
+                short = m.name if len(m.name) <= 40 else f"{m.name[:24]}...{m.name[-8:]}"
+                reason = (str(exc).splitlines() or [type(exc).__name__])[0].rstrip(":")
+                return (f"muscle name {short!r} ({len(m.name)} characters) gives the "
+                        f"{'service' if service else 'topic'} name "
+                        f"{full if len(full) <= 60 else full[:40] + '...' + full[-12:]} "
+                        f"({len(full)} characters), which the middleware refuses: {reason}; "
+                        f"use a shorter name")
+    return ""
+
+
 def own_profile(qos: Any) -> Any:
     """A copy of a QoSProfile (anything else as it is): rclpy applies a topic's
     ``qos_overrides.<topic>.*`` parameters to the profile object it is given, in place,

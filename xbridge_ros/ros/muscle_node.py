@@ -75,11 +75,18 @@ from ..runtime.scheduler import TickRecord
 from ..runtime.throttle import ThrottledReporter
 from ..runtime.ticker import WallTicker
 from ..runtime.timed import TimedCommands
-from .muscle_io import ArrayCommands, MuscleStateOutputs, StampedCommands, own_profile
+from .muscle_io import (
+    ArrayCommands,
+    MuscleStateOutputs,
+    StampedCommands,
+    entity_name_problem,
+    own_profile,
+)
 from .muscle_parameters import (
     EXECUTORS,
     MUSCLE_PARAMETERS,
     TICK_SOURCES,
+    blame_muscle,
     muscle_parameter_specs,
 )
 from .node_health import NodeHealth
@@ -225,8 +232,11 @@ class MuscleNode(Node):
         try:
             self._loop = build_loop(v, sim_time=sim, muscles=per_muscle)
         except MuscleConfigError as exc:
-            raise NodeStartupError(str(exc)) from None
+            raise NodeStartupError(blame_muscle(str(exc), v, per_muscle, sim_time=sim)) \
+                from None
         loop = self._loop
+        if why := entity_name_problem(self, loop.muscles):  # one line, not rclpy's traceback
+            raise NodeStartupError(why)
         self._cmd = loop.commands  # the first (or only) muscle's
         self._initial_length = float(v["initial_length_nm"])
         cfg = loop.config
@@ -346,6 +356,7 @@ class MuscleNode(Node):
             outputs={key: self.resolve_topic_name(key) for key in self._record_keys},
             locked=self._locked)
         if v["record_path"]:
+            STARTUP_STOP.disarm()  # from here on a stop closes the recording (main)
             try:
                 self._recording.start(v["record_path"])
             except RecordingError as exc:
@@ -936,6 +947,45 @@ CLOSE_TIMEOUT_S = 2.0
 SWITCH_INTERVAL_S = 0.0001
 
 
+class _StartupStop:
+    """SIGINT/SIGTERM while :func:`main` builds the node: the process ends at once.
+
+    Building a node of 1000 muscles takes tens of seconds (thousands of DDS entities) and
+    destroying it as long; the process's own handlers only set a flag, so a Ctrl-C meant
+    waiting for both. While armed (from the start of the build until a recording is about
+    to be opened: nothing is then open that a stop must close) a signal prints
+    ``stopped during start-up`` and exits with status 0 without tearing DDS down, as a
+    start-up error does. Disarmed, the handlers before it are back in charge (the flag).
+    """
+
+    def __init__(self) -> None:
+        self._previous: dict[int, Any] = {}
+
+    def arm(self) -> None:
+        import signal
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._on_signal)
+
+    def disarm(self) -> None:
+        """Give the signals back to the handlers before :meth:`arm` (idempotent)."""
+        import signal
+
+        previous, self._previous = self._previous, {}
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        from . import entry_points
+
+        print("[muscle_node] stopped during start-up", file=sys.stderr)
+        entry_points.exit_now(0)
+
+
+#: Armed by :func:`main` while the node is built (a no-op in other processes).
+STARTUP_STOP = _StartupStop()
+
+
 def make_executor(kind: str = "single_threaded") -> Any:
     """The executor of the ``muscle_node`` process (``MuscleNode.executor_kind``, from the
     parameter ``executor``).
@@ -977,7 +1027,14 @@ def main(args: list[str] | None = None) -> int:
     # command flood: switch threads every 0.1 ms instead of Python's default 5 ms (at
     # 20 000 commands/s: 0.83-0.94 kHz of ticks, against 0.38-0.79 kHz with 0.5 or 5 ms)
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    return run_node("muscle_node", lambda: MuscleNode(destroy_on_error=False),
+    def build() -> MuscleNode:
+        STARTUP_STOP.arm()
+        try:
+            return MuscleNode(destroy_on_error=False)
+        finally:
+            STARTUP_STOP.disarm()
+
+    return run_node("muscle_node", build,
                     (NodeStartupError,), args=args,
                     keep_spinning=lambda node: node.tick_error is None,
                     after_spin=after_spin,

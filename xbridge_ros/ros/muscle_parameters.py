@@ -267,3 +267,30 @@ def muscle_parameter_specs(name: str, node_values: dict) -> list[ParameterSpec]:
                                  f"muscle {name}: {s.description}", s.range, True,
                                  s.constraints))
     return out
+
+
+def blame_muscle(message: str, v: dict, per_muscle: dict[str, dict], *,
+                 sim_time: bool) -> str:
+    """A start-up error of a node with several muscles, naming the muscle it comes from.
+
+    ``message`` is the one-line MuscleConfigError of building every muscle; if it names no
+    muscle, the first muscle whose own ``<name>.<parameter>`` values differ from the
+    node-level ones and that fails alone with the same message is named
+    (``muscle a: unknown preset 'nope' (parameter a.preset)``); otherwise (a node-level
+    value) the message is returned as it is.
+    """
+    from ..runtime.muscle_config import MuscleConfigError, build_loop
+
+    if any(f"muscle {name}" in message for name in per_muscle):
+        return message
+    for name, mv in per_muscle.items():
+        own = [p for p in PER_MUSCLE if mv.get(p) != v.get(p)]
+        if not own:
+            continue
+        try:
+            build_loop(v, sim_time=sim_time, muscles={name: mv})
+        except MuscleConfigError as exc:
+            if str(exc) == message:
+                params = ", ".join(f"{name}.{p}" for p in own)
+                return f"muscle {name}: {message} (its own parameter(s): {params})"
+    return message

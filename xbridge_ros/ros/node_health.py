@@ -6,12 +6,13 @@
 * publishes a ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics`` (the topic
   ``rqt_robot_monitor`` and the diagnostic aggregator read) with one status for the node
   (``<node name>: muscle loop``, the node's name without namespace as diagnostic_updater
-  writes it, the fully qualified name in ``hardware_id``: achieved tick rate, tick jitter p99, ticks and steps, skipped
-  and caught-up steps, rejected commands, non-converged solver steps, recording state and
-  bytes written) and one per muscle (``<node name>: muscle <name>``: slack, bound fraction,
-  held commands); levels: WARN when the tick rate is below 95 % of ``publish_rate_hz``,
-  steps were skipped, commands rejected or solver steps did not converge in the last
-  period, or a recording stopped on an error; ERROR when the tick thread failed;
+  writes it, the fully qualified name in ``hardware_id``: achieved tick rate, tick
+  jitter p99, ticks and steps, skipped and caught-up steps, rejected commands,
+  non-converged solver steps, recording state and bytes written) and one per muscle
+  (``<node name>: muscle <name>``: slack, bound fraction, held commands); levels: WARN
+  when the tick rate is below 95 % of ``publish_rate_hz``, steps were skipped, commands
+  rejected or solver steps did not converge in the last period, or a recording stopped
+  on an error; ERROR when the tick thread failed;
 * warns (throttled by the period) while ``use_sim_time`` is on and nothing publishes
   ``/clock`` (the node waits for it and runs no step);
 * warns once, in the first seconds, when another node in the graph has the same fully

@@ -845,8 +845,9 @@ def main(args: list[str] | None = None) -> int:
     Returns 0 when the schedule was played (or a looping / running player was stopped
     by SIGINT or SIGTERM), 1 when it was played but the muscle rejected stamped commands
     (``muscle_commands/rejected``; one line on stderr), 2 for bad parameters or an
-    unplayable source (one line on stderr, no traceback). Signal handling as in muscle_node: the handlers only set a
-    flag; a second signal exits at once (shell: :func:`xbridge_ros.ros.node_process.run_node`).
+    unplayable source (one line on stderr, no traceback). Signal handling as in
+    muscle_node: the handlers only set a flag; a second signal exits at once (shell:
+    :func:`xbridge_ros.ros.node_process.run_node`).
     """
     from rclpy.executors import SingleThreadedExecutor
 
