@@ -60,6 +60,8 @@ setup(
          glob("config/models/*.xml") + glob("config/models/*.yaml")),
         ("share/" + package_name + "/config/fits", glob("config/fits/*.yaml")),
         ("share/" + package_name + "/msg_defs/std_msgs/msg", glob("msg_defs/std_msgs/msg/*.msg")),
+        # `ros2 launch xbridge_ros muscle.launch.py` (limb, hopper): docs/muscle_node.md
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     # Plain dependencies only: a `pip install .` never pulls ROS wheels over a
     # system ROS. The PyPI ROS 2 wheels are the explicit extra `ros`.

@@ -161,6 +161,10 @@ def test_colcon_install_layout_and_ament_index(colcon_ws):
     assert "muscle.yaml" in installed
     assert {p.name for p in (Path(config) / "protocols").glob("*.yaml")} >= {"demo.yaml"}
     assert (Path(share) / "package.xml").is_file()
+    # the launch files, where `ros2 launch xbridge_ros <file>` looks (<share>/launch)
+    shipped = {p.name for p in (ROOT / "launch").glob("*.launch.py")}
+    assert shipped >= {"muscle.launch.py", "limb.launch.py", "hopper.launch.py"}
+    assert {p.name for p in (Path(share) / "launch").glob("*.launch.py")} == shipped
 
 
 def test_installed_xbridge_runs(colcon_ws, tmp_path):

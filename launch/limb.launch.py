@@ -1,0 +1,49 @@
+"""A limb: several muscles in one muscle_node (one clock, one dt_s, stamped set topics):
+``ros2 launch xbridge_ros limb.launch.py [namespace:=/leg]
+[muscles:="[soleus, gastrocnemius, tibialis_anterior]"] [per_muscle_topics:=true]
+[params_file:=FILE.yaml] [record_path:=run.mcap]``.
+
+Each muscle takes the per-muscle parameters as ``<muscle>.<parameter>`` in the params
+file (docs/muscle_node.md); the default gives each of the three muscles a cross-section
+area of its own, so that the per-muscle ``force`` topics are in N like ``muscle_states``.
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+from launch_ros.substitutions import FindPackageShare
+
+#: The default limb: muscle -> fibre cross-section area, m^2 (orders of a cat's hindlimb).
+MUSCLES = {"soleus": 1.0e-4, "gastrocnemius": 3.0e-4, "tibialis_anterior": 1.5e-4}
+
+
+def generate_launch_description():
+    areas = {f"{name}.cross_section_area_m2": area for name, area in MUSCLES.items()}
+    return LaunchDescription([
+        DeclareLaunchArgument("namespace", default_value="limb",
+                              description="namespace of the limb's topics"),
+        DeclareLaunchArgument("muscles", default_value="[" + ", ".join(MUSCLES) + "]",
+                              description="the muscles, a YAML list of names"),
+        DeclareLaunchArgument("per_muscle_topics", default_value="true",
+                              description="also each muscle's std_msgs topics (false for "
+                                          "hundreds of muscles)"),
+        DeclareLaunchArgument(
+            "params_file",
+            default_value=PathJoinSubstitution([FindPackageShare("xbridge_ros"), "config",
+                                                "muscle.yaml"]),
+            description="muscle_node parameters (YAML; <muscle>.<parameter> per muscle)"),
+        DeclareLaunchArgument("record_path", default_value="",
+                              description="MCAP recording from start-up ('' = none)"),
+        Node(package="xbridge_ros", executable="muscle_node", name="muscle",
+             namespace=LaunchConfiguration("namespace"),
+             parameters=[LaunchConfiguration("params_file"), {
+                 "muscles": ParameterValue(LaunchConfiguration("muscles")),
+                 "per_muscle_topics": ParameterValue(LaunchConfiguration("per_muscle_topics"),
+                                                     value_type=bool),
+                 "record_path": ParameterValue(LaunchConfiguration("record_path"),
+                                               value_type=str),
+                 **areas}],
+             output="screen"),
+    ])
