@@ -4,23 +4,23 @@
 [params_file:=FILE.yaml] [record_path:=run.mcap]``.
 
 Each muscle takes the per-muscle parameters as ``<muscle>.<parameter>`` in the params
-file (docs/muscle_node.md); the default gives each of the three muscles a cross-section
-area of its own, so that the per-muscle ``force`` topics are in N like ``muscle_states``.
+file (docs/muscle_node.md), e.g. ``soleus.cross_section_area_m2: 1.0e-4`` for its
+``force`` topic in N (``muscle_states``' effort is in N for every muscle anyway).
 """
 
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
-#: The default limb: muscle -> fibre cross-section area, m^2 (orders of a cat's hindlimb).
-MUSCLES = {"soleus": 1.0e-4, "gastrocnemius": 3.0e-4, "tibialis_anterior": 1.5e-4}
+from launch import LaunchDescription
+
+#: The default limb's muscles.
+MUSCLES = ("soleus", "gastrocnemius", "tibialis_anterior")
 
 
 def generate_launch_description():
-    areas = {f"{name}.cross_section_area_m2": area for name, area in MUSCLES.items()}
     return LaunchDescription([
         DeclareLaunchArgument("namespace", default_value="limb",
                               description="namespace of the limb's topics"),
@@ -43,7 +43,6 @@ def generate_launch_description():
                  "per_muscle_topics": ParameterValue(LaunchConfiguration("per_muscle_topics"),
                                                      value_type=bool),
                  "record_path": ParameterValue(LaunchConfiguration("record_path"),
-                                               value_type=str),
-                 **areas}],
+                                               value_type=str)}],
              output="screen"),
     ])

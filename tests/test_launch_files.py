@@ -95,33 +95,28 @@ def test_muscle_launch_takes_namespace_params_file_and_recording(tmp_path) -> No
     assert args["namespace"] == "/arm"
 
 
-def test_limb_launch_runs_a_set_of_muscles_in_newtons() -> None:
-    desc = load_launch_file(LAUNCH / "limb.launch.py")
-    (node,) = nodes(desc)
-    params = node_parameters(node, arguments(desc), ROOT)
-    assert params["muscles"] == ["soleus", "gastrocnemius", "tibialis_anterior"]
-    assert all(params[f"{m}.cross_section_area_m2"] > 0 for m in params["muscles"])
-    assert params["per_muscle_topics"] is True
-    params = node_parameters(node, arguments(desc, {"muscles": "[a, b]",
-                                                    "per_muscle_topics": "false"}), ROOT)
-    assert params["muscles"] == ["a", "b"] and params["per_muscle_topics"] is False
-    # the default areas name muscles that are not in the set: the node would warn
-    with pytest.raises(AssertionError, match="has no parameter 'soleus.cross_section"):
-        check_parameters(node, params)
-
-
-def test_limb_parameters_build_the_muscle_loop() -> None:
+def test_limb_launch_runs_a_set_of_muscles(tmp_path) -> None:
     from xbridge_ros.runtime.muscle_config import build_loop
 
     desc = load_launch_file(LAUNCH / "limb.launch.py")
     (node,) = nodes(desc)
     params = node_parameters(node, arguments(desc), ROOT)
+    assert params["muscles"] == ["soleus", "gastrocnemius", "tibialis_anterior"]
+    assert params["per_muscle_topics"] is True
+    own = tmp_path / "limb.yaml"
+    own.write_text("/**:\n  ros__parameters:\n    a.cross_section_area_m2: 2.0e-4\n")
+    args = arguments(desc, {"muscles": "[a, b]", "params_file": str(own),
+                            "per_muscle_topics": "false"})
+    params = node_parameters(node, args, ROOT)
+    assert params["muscles"] == ["a", "b"] and params["per_muscle_topics"] is False
+    check_parameters(node, params)
+    # the parameters build the muscle loop the node would run
     v = {k: s.default for k, s in MUSCLE_PARAMETERS.items()} | {
         k: val for k, val in params.items() if k in MUSCLE_PARAMETERS}
     per = {m: v | {k.split(".", 1)[1]: val for k, val in params.items()
                    if k.startswith(m + ".")} for m in params["muscles"]}
     loop = build_loop(v, sim_time=False, muscles=per)
-    assert [m.area_m2 for m in loop.muscles] == [1.0e-4, 3.0e-4, 1.5e-4]
+    assert [m.area_m2 for m in loop.muscles] == [2.0e-4, 0.0]
 
 
 def test_hopper_launch_pairs_body_and_muscle_and_ends_with_the_body() -> None:
