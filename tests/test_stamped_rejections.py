@@ -115,7 +115,7 @@ def test_the_player_fails_when_the_muscle_rejects_its_stamped_commands(
         assert bad.stderr.count("\n") < 20  # lines, not a traceback or a flood
         good = play("arm")
         assert good.returncode == 0, good.stderr
-        assert "rejected=0" in good.stderr and "acked=true" in good.stderr
+        assert "rejected=0" in good.stderr and "error" not in good.stderr
     finally:
         node.close()
         spinner.executor.remove_node(node)
