@@ -95,8 +95,13 @@ def test_three_muscles_in_one_node_match_the_offline_loop_with_stamped_states(
     names = list(activity[-1].name)
     assert names[:2] == ["a/bound_fraction", "a/slack"] and len(names) == 6
     assert activity[-1].position[0] == want[0][1]
-    end = time.monotonic() + 3  # /diagnostics, once a second
-    while not diags and time.monotonic() < end:
+    def ticks_in(diag) -> int:
+        kv = {kv.key: kv.value for s in diag.status if s.name == "muscle: muscle loop"
+              for kv in s.values}
+        return int(kv.get("ticks", 0))
+
+    end = time.monotonic() + 3  # /diagnostics, once a second (one after the 30 ticks)
+    while not (diags and ticks_in(diags[-1]) >= 30) and time.monotonic() < end:
         time.sleep(0.05)
     status = {s.name: s for s in diags[-1].status}
     loop_status = status["muscle: muscle loop"]

@@ -124,3 +124,34 @@ def test_diagnostic_status_names_are_as_diagnostic_updater_writes_them(ros_conte
     finally:
         node.close()
         node.destroy_node()
+
+
+# ------------------------------------------------------- per-muscle command topics
+@pytest.mark.ros
+def test_a_set_takes_from_the_command_topics_that_have_publishers(ros_context,
+                                                                   spinner) -> None:
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    node = _muscle(ros_context, "/limb", muscles=[f"m{i}" for i in range(20)])
+    probe = Node("poll_probe", context=ros_context)
+    try:
+        assert len(node.polled_subscriptions) == 40 and node._polled_active == ()
+        pub = probe.create_publisher(Float64, "/limb/m7/activation", 10)
+        spinner.add(node, probe)
+        end = time.monotonic() + 10
+        while not node._polled_active and time.monotonic() < end:
+            time.sleep(0.02)
+        assert [s.topic_name for s in node._polled_active] == ["/limb/m7/activation"]
+        pub.publish(Float64(data=0.75))
+        while node.loop.muscles[7].commands.values["activation"] != 0.75 \
+                and time.monotonic() < end:
+            time.sleep(0.02)
+        assert node.loop.muscles[7].commands.values["activation"] == 0.75
+        assert node.loop.muscles[6].commands.values["activation"] == 0.0
+    finally:
+        node.close()
+        spinner.executor.remove_node(node)
+        spinner.executor.remove_node(probe)
+        node.destroy_node()
+        probe.destroy_node()

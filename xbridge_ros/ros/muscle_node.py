@@ -227,6 +227,10 @@ class MuscleNode(Node):
         self._lock = threading.RLock()
         #: Command subscriptions whose messages the ticks take (:meth:`take_commands`).
         self._polled: list[Any] = []
+        #: Those of them the ticks take from: all, or with several muscles those that a
+        #: publisher has matched (see :meth:`subscribe_command`).
+        self._polled_active: tuple[Any, ...] = ()
+        self._poll_on_match = False
         #: The exception that stopped the tick thread, or None.
         self.tick_error: BaseException | None = None
         try:
@@ -272,6 +276,7 @@ class MuscleNode(Node):
         # overrides; several: under each muscle's name, with the node's QoS parameters
         # (thousands of override parameters would slow the start-up).
         single = len(loop.muscles) == 1 and not loop.muscles[0].name
+        self._poll_on_match = not single
         overrides = QoSOverridingOptions.with_default_policies() if single else None
         cmd_overrides = QoSOverridingOptions.with_default_policies() if single else None
         #: per muscle: output key -> (publisher, message), in the muscle's output order
@@ -467,14 +472,27 @@ class MuscleNode(Node):
         reliable publisher then delivers to both, which holding a value tolerates).
         ``raw``: the callback takes the message's CDR bytes (no message object).
         ``polled``: no executor takes its messages; each tick does (:meth:`take_commands`)
-        and calls ``callback`` once with the list of them, in arrival order."""
+        and calls ``callback`` once with the list of them, in arrival order. With several
+        muscles a polled subscription is taken from only once a publisher has matched it
+        (its matched event; a take costs ~5 us, and a limb's thousands of per-muscle
+        command topics mostly have no publisher: polling all of them held 1000 muscles
+        to 27-41 Hz); a message of a new publisher that arrives before the event is
+        handled waits in the queue for the first tick after it."""
         twin: list[Any] = []
+        on_match = polled and self._poll_on_match
+        mine: list[Any] = []
 
         def create(profile: Any, **kw: Any) -> Any:
             sub = self.create_subscription(msg_type, topic, callback, profile, raw=raw, **kw)
             if polled:
-                self._poll(sub)
+                # (a twin exists because a publisher does: taken from at once)
+                self._poll(sub, active=not (on_match and not mine))
+            mine.append(sub)
             return sub
+
+        def matched(info: Any) -> None:
+            if info.current_count > 0 and mine:
+                self._activate(mine[0])
 
         def incompatible(info: Any) -> None:
             if twin or info.last_policy_kind != QoSPolicyKind.RELIABILITY:
@@ -487,17 +505,28 @@ class MuscleNode(Node):
                 f"a best-effort publisher on {self.resolve_topic_name(topic)} cannot reach "
                 f"the reliable command subscription; added a best-effort one for it")
 
-        events = SubscriptionEventCallbacks(incompatible_qos=incompatible) \
-            if qos.reliability == ReliabilityPolicy.RELIABLE else None
+        reliable = qos.reliability == ReliabilityPolicy.RELIABLE
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=incompatible if reliable else None,
+            matched=matched if on_match else None) if reliable or on_match else None
         return create(qos, qos_overriding_options=overrides, event_callbacks=events)
 
-    def _poll(self, sub: Any) -> None:
+    def _poll(self, sub: Any, active: bool = True) -> None:
         """Take ``sub`` away from the executors (they list a node's ``_subscriptions``;
-        rclpy has no public polled subscription): the ticks take its messages. Called
-        before the node is spun, or from an executor callback (the executor lists the
-        entities again only after it returns). Its event handlers stay with the node."""
+        rclpy has no public polled subscription): the ticks take its messages (``active``:
+        from now on, else from :meth:`_activate`). Called before the node is spun, or from
+        an executor callback (the executor lists the entities again only after it
+        returns). Its event handlers stay with the node."""
         self._subscriptions.remove(sub)
         self._polled.append(sub)
+        if active:
+            self._activate(sub)
+
+    def _activate(self, sub: Any) -> None:
+        """The ticks take from the polled ``sub`` from the next one on (idempotent)."""
+        with self._lock:  # a new tuple: a tick iterates the one it read
+            if sub not in self._polled_active:
+                self._polled_active = (*self._polled_active, sub)
 
     @property
     def polled_subscriptions(self) -> tuple[Any, ...]:
@@ -514,7 +543,7 @@ class MuscleNode(Node):
         Returns the messages taken."""
         n = 0
         with self._lock:  # the ticks hold it already (re-entrant)
-            for sub in self._polled:
+            for sub in self._polled_active:
                 take, typ, got = sub.handle.take_message, sub.msg_type, []
                 with sub.handle:
                     while (m := take(typ, True)) is not None:
@@ -902,6 +931,7 @@ class MuscleNode(Node):
             with self._lock:  # back to the node, which destroys them and their event handlers
                 self._subscriptions.extend(polled)
                 polled.clear()
+                self._polled_active = ()
         super().destroy_node()
 
     def close(self) -> None:
