@@ -128,6 +128,9 @@ def test_hopper_launch_pairs_body_and_muscle_and_ends_with_the_body() -> None:
     assert bp["duration_s"] == 0.5 and bp["record_path"] == "hop.mcap"
     assert mp["use_sim_time"] is True and mp["mode"] == "mtu"
     assert mp["publish_rate_hz"] == 1.0 / bp["loop_dt_s"]
+    # the muscle's schedule is anchored where body_node anchors the lockstep
+    assert mp["sim_time_anchor_s"] == bp.get("anchor_time_s",
+                                             BODY_PARAMETERS["anchor_time_s"][0])
     assert Path(mp["params_file"]).is_file()
     assert muscle.namespace is body.namespace or (
         muscle.namespace.variable_name == body.namespace.variable_name)
