@@ -306,7 +306,7 @@ class StampedCommands:
     ``header.stamp`` is the node-clock time the value is for. The step whose time reaches
     the stamp uses it (:mod:`xbridge_ros.runtime.timed`: ``hold``, or ``linear`` between
     stamped samples). A message with an unknown or repeated name, a value a muscle
-    refuses, as many positions as names not, or a stamp more than ``max_lead_s`` ahead of
+    refuses, a number of positions other than of names, or a stamp more than ``max_lead_s`` ahead of
     the model is rejected whole with a throttled warning, and the reason goes out on
     ``muscle_commands/rejected`` (std_msgs/String, one message per rejected message,
     unthrottled: a sender such as protocol_player counts them and fails); a stamp already
