@@ -8,11 +8,11 @@
     per_muscle_topics: true     # with muscles: the std_msgs topics of each muscle too (read-only)
     dt_s: 0.0                   # model time step, s; 0 = the preset's recommended_dt_s, else 0.001 (read-only)
     publish_rate_hz: 1000.0     # tick rate on the node clock, Hz (runtime-changeable)
-    preset: thesis              # thesis | thesis_passive | gaussian_quartic (read-only)
+    preset: thesis              # thesis | thesis_passive | gaussian_quartic | skeletal_fast (read-only)
     params_file: ""             # YAML model parameters; "" = use preset (read-only)
     initial_length_nm: 1160.0   # length and length command at start and after ~/reset, nm
     initial_activation: 0.0     # activation at start and after ~/reset, 0..1
-    cross_section_area_m2: 0.0  # 0 = force as stress N m^-2; > 0 = force in N
+    cross_section_area_m2: 0.0  # 0 = force topic as stress N m^-2; > 0 = in N (muscle_states effort: N always)
     qos_depth: 10               # KEEP_LAST depth of all topics (read-only)
     qos_reliability: reliable   # reliable | best_effort (read-only)
     qos_command_reliability: reliable  # of the command subscriptions; best-effort publishers get a twin (read-only)
@@ -25,6 +25,7 @@
     executor: auto              # events (wall clock) / single_threaded (sim time) | single_threaded | events (read-only)
     tick_source: auto           # thread (own wall-clock thread, least CPU) | timer (rclpy timer) | auto (read-only)
     tick_thread_priority: 0     # 1..99: SCHED_FIFO tick thread (needs CAP_SYS_NICE or rtprio); 0 normal (read-only)
+    sim_time_anchor_s: 0.0      # use_sim_time: the /clock time the step schedule is anchored at; 0 = the first /clock (read-only)
     use_sim_time: false         # true: model time follows /clock
     # ---- modes (docs/muscle_node.md "Modes"; all read-only)
     mode: length                # length (length_cmd, nm) | mtu (mtu_length_cmd, m) | force (force_cmd)
