@@ -63,6 +63,8 @@ setup(
         ("share/" + package_name + "/config/fits", glob("config/fits/*.yaml")),
         *((f"share/{package_name}/msg_defs/{pkg}/msg", glob(f"msg_defs/{pkg}/msg/*.msg"))
           for pkg in ("std_msgs", "sensor_msgs", "builtin_interfaces", "diagnostic_msgs")),
+        # `ros2 launch xbridge_ros muscle.launch.py` (limb, hopper): docs/muscle_node.md
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     # Plain dependencies only: a `pip install .` never pulls ROS wheels over a
     # system ROS. The PyPI ROS 2 wheels are the explicit extra `ros`.
@@ -88,6 +90,8 @@ setup(
             "ros-rmw-fastrtps-cpp",
             "ros-ament-index-python",
             "ros-geometry-msgs",
+            # protocol_player: rosbag2 bags in sqlite3 or with message compression
+            "rosbags>=0.10",
         ],
         # the hopper body; gymnasium for its environment XbridgeHopper-v0 (docs/gym.md)
         "body": ["mujoco>=3.1", "gymnasium>=1.0,<2"],

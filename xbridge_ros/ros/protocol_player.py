@@ -61,6 +61,9 @@ __all__ = [
 ]
 
 NODE_NAME = "protocol_player"
+#: Stamped mode: how long the player listens for the muscle's rejections of its last
+#: messages once they are acknowledged, s.
+REJECTION_SETTLE_S = 0.3
 #: The two topics the player publishes (relative names), in tie-break order.
 TOPICS = ("activation", "length_cmd")
 #: Values of the ``publish_mode`` parameter.
@@ -288,6 +291,9 @@ def schedule_from_mcap(path: str | Path, *, activation_channel: str = "",
 
     path = Path(path)
     length_name = length_name or "length_cmd"
+    if _needs_rosbags(path):
+        return _schedule_from_rosbags(path, activation_channel, length_cmd_channel,
+                                      length_name)
 
     def played(topic: str) -> bool:  # the candidates: only these are decoded and kept
         if topic in (activation_channel, length_cmd_channel):
@@ -326,6 +332,75 @@ def schedule_from_mcap(path: str | Path, *, activation_channel: str = "",
                   for topic, why in sorted(rec.skipped.items()))
     return Schedule(messages=msgs, duration_s=(end - t0) / 1e9,
                     source=f"recording {path}{note}", channels=chosen, notes=notes)
+
+
+def _needs_rosbags(path: Path) -> bool:
+    """Whether ``path`` is a rosbag2 bag the MCAP reader cannot take: sqlite3 storage, or
+    ``compression_mode: message`` (each message's bytes compressed on its own)."""
+    if path.suffix == ".db3" and path.is_file():
+        return True
+    meta = path / "metadata.yaml"
+    if not (path.is_dir() and meta.is_file()):
+        return False
+    import yaml
+
+    try:
+        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        storage = str(info.get("storage_identifier") or "mcap")
+        mode = str(info.get("compression_mode") or "").lower()
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return False  # the MCAP reader says what is wrong with it
+    return storage != "mcap" or mode == "message"
+
+
+def _schedule_from_rosbags(path: Path, activation_channel: str, length_cmd_channel: str,
+                           length_name: str) -> Schedule:
+    """:func:`schedule_from_mcap` of a sqlite3 or message-compressed rosbag2 bag, read with
+    the rosbags package (a ``.db3`` file: its bag directory)."""
+    from ..recording import RecordingError
+    from ..recording.cdr import decode_float64
+
+    try:
+        from rosbags.rosbag2 import Reader
+    except ImportError:
+        raise PlayerError(f"bag {path} is a sqlite3 or message-compressed rosbag2 bag: "
+                          f"reading it needs the Python package rosbags (pip install "
+                          f"rosbags; xbridge_ros's extra ros)") from None
+    bag = path.parent if path.suffix == ".db3" else path
+    try:
+        with Reader(bag) as reader:
+            types = {c.topic: c.msgtype for c in reader.connections}
+            chosen = {"activation": _pick_channel(types, "activation", activation_channel,
+                                                  path, False),
+                      "length_cmd": _pick_channel(types, length_name, length_cmd_channel,
+                                                  path, False)}
+            if chosen["activation"] == chosen["length_cmd"]:
+                raise PlayerError(f"activation and length_cmd both map to channel "
+                                  f"{chosen['activation']!r}")
+            topic_of = {v: k for k, v in chosen.items()}
+            order = {t: i for i, t in enumerate(TOPICS)}
+            conns = [c for c in reader.connections if c.topic in topic_of]
+            merged = []
+            for seq, (conn, t_ns, raw) in enumerate(reader.messages(connections=conns)):
+                topic = topic_of[conn.topic]
+                merged.append((int(t_ns), order[topic], seq, topic,
+                               decode_float64(bytes(raw))))
+            end = reader.end_time - 1 if reader.message_count else -1  # exclusive end
+    except PlayerError:
+        raise
+    except RecordingError as exc:  # a message that is no Float64 CDR
+        raise PlayerError(f"bag {path}: {str(exc).splitlines()[0]}") from None
+    except Exception as exc:  # rosbags' ReaderError and kin: one line
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise PlayerError(f"cannot read bag {path}: {text}") from None
+    if not merged:
+        raise PlayerError(f"recording {path} has no messages on {chosen['activation']!r} "
+                          f"or {chosen['length_cmd']!r}")
+    merged.sort()
+    t0 = merged[0][0]
+    msgs = tuple(ScheduledMessage((t - t0) / 1e9, topic, v) for t, _, _, topic, v in merged)
+    return Schedule(messages=msgs, duration_s=(max(end, merged[-1][0]) - t0) / 1e9,
+                    source=f"recording {path}", channels=chosen)
 
 
 # ----------------------------------------------------------------------- node
@@ -506,6 +581,10 @@ class ProtocolPlayer:
         self._sub_timeout_s = float(v["subscriber_timeout_s"])
         self.ack_timeout_s = float(v["ack_timeout_s"])
         self.acked: bool | None = None
+        #: Stamped messages the muscle said it rejected (``muscle_commands/rejected``) and
+        #: the first reason it gave.
+        self.rejected = 0
+        self.first_rejection = ""
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(v["qos_depth"]),
                          reliability=reliability, durability=DurabilityPolicy.VOLATILE)
         self.length_topic = str(v["length_topic"])
@@ -521,8 +600,14 @@ class ProtocolPlayer:
             prefix = f"{v['stamped_muscle']}/" if v["stamped_muscle"] else ""
             self._stamped_names = {"activation": prefix + "activation",
                                    "length_cmd": prefix + self.length_topic}
+            from std_msgs.msg import String
+
             self._JointState = JointState
             self._stamped_pub = self.node.create_publisher(JointState, "muscle_commands", qos)
+            # muscle_node says why it rejected a stamped message here (one per message)
+            self._rejected_sub = self.node.create_subscription(
+                String, "muscle_commands/rejected", self._on_rejected,
+                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         try:
             self._pubs = {t: self.node.create_publisher(
                 Float64, self.length_topic if t == "length_cmd" else t, qos) for t in TOPICS}
@@ -587,6 +672,26 @@ class ProtocolPlayer:
                                   length_cmd_channel=v["length_cmd_channel"],
                                   length_name=str(v["length_topic"]).rstrip("/")
                                   .rsplit("/", 1)[-1])
+
+    def _on_rejected(self, msg: Any) -> None:
+        if not self.rejected:
+            self.first_rejection = msg.data
+        self.rejected += 1
+
+    @property
+    def stamped(self) -> bool:
+        """Whether the commands go out as stamped ``muscle_commands`` (``stamped_lead_s``)."""
+        return self._stamped_pub is not None
+
+    @property
+    def failed(self) -> str:
+        """Why the run failed although it was played ("" if it did not): the muscle
+        rejected stamped commands."""
+        if not self.rejected:
+            return ""
+        total = sum(self.sent.values())
+        return (f"the muscle rejected {self.rejected} of the {total} stamped command "
+                f"messages sent (first: {self.first_rejection})")
 
     @property
     def done(self) -> bool:
@@ -700,18 +805,30 @@ class ProtocolPlayer:
                 f"wall_s={wall:.3f}, rate_factor={self.rate_factor:g}, "
                 f"max_late_ms={self.max_late_ns / 1e6:.2f}, "
                 f"clock_jumps_back={self.clock_jumps_back}, "
-                f"acked={'n/a' if self.acked is None else str(self.acked).lower()}")
+                f"acked={'n/a' if self.acked is None else str(self.acked).lower()}"
+                + (f", rejected={self.rejected}" if self.stamped else ""))
 
     def flush(self, timeout_s: float = 1.0) -> bool:
         """Wait until reliable subscribers acknowledged every message (True if all did)."""
         from rclpy.duration import Duration
 
         ok, end = True, time.monotonic() + timeout_s
-        for p in self._pubs.values():
+        for p in [self._stamped_pub] if self._stamped_pub else self._pubs.values():
             left = max(0.0, end - time.monotonic())
             ok = p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and ok
         self.acked = ok
         return ok
+
+    def settle_rejections(self, timeout_s: float = REJECTION_SETTLE_S) -> None:
+        """Stamped mode, after :meth:`flush`: spin the node's executor for ``timeout_s`` so
+        that the muscle's rejections of the last messages arrive (the node rejects a
+        message when its executor takes it, after the DDS acknowledgement)."""
+        executor = self.node.executor
+        if not self.stamped or executor is None:
+            return
+        end = time.monotonic() + timeout_s
+        while (left := end - time.monotonic()) > 0:
+            executor.spin_once(timeout_sec=min(left, 0.05))
 
     def destroy(self) -> None:
         """Destroy the node."""
@@ -726,13 +843,21 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``protocol_player``: play, log a summary, exit.
 
     Returns 0 when the schedule was played (or a looping / running player was stopped
-    by SIGINT or SIGTERM), 2 for bad parameters or an unplayable source (one line on
-    stderr, no traceback). Signal handling as in muscle_node: the handlers only set a
-    flag; a second signal exits at once (shell: :func:`xbridge_ros.ros.node_process.run_node`).
+    by SIGINT or SIGTERM), 1 when it was played but the muscle rejected stamped commands
+    (``muscle_commands/rejected``; one line on stderr), 2 for bad parameters or an
+    unplayable source (one line on stderr, no traceback). Signal handling as in
+    muscle_node: the handlers only set a flag; a second signal exits at once (shell:
+    :func:`xbridge_ros.ros.node_process.run_node`).
     """
     from rclpy.executors import SingleThreadedExecutor
 
     from .node_process import run_node
+
+    players: list[ProtocolPlayer] = []
+
+    def make() -> ProtocolPlayer:
+        players.append(ProtocolPlayer(destroy_on_error=False))
+        return players[-1]
 
     def wait_acked(player: ProtocolPlayer) -> None:
         if player.done and not player.flush(player.ack_timeout_s):
@@ -740,18 +865,25 @@ def main(args: list[str] | None = None) -> int:
                 f"not every reliable subscriber acknowledged the last messages within "
                 f"ack_timeout_s={player.ack_timeout_s:g} s (DDS acknowledges on its heartbeat, "
                 f"so the data has usually arrived)")
+        if player.done:
+            player.settle_rejections()
 
     def log_summary(player: ProtocolPlayer) -> None:
         print(f"[{NODE_NAME}] {player.node.get_fully_qualified_name()} {player.summary()}",
               file=sys.stderr, flush=True)
+        if player.failed:
+            print(f"[{NODE_NAME}] error: {player.failed}", file=sys.stderr, flush=True)
 
-    return run_node(NODE_NAME, lambda: ProtocolPlayer(destroy_on_error=False),
+    code = run_node(NODE_NAME, make,
                     (PlayerError,), args=args,
                     ros_node=lambda player: player.node,
                     make_executor=lambda player: SingleThreadedExecutor(),
                     destroy=lambda player: player.destroy(), poll_s=STOP_POLL_S,
                     keep_spinning=lambda player: not player.done,
                     after_spin=wait_acked, on_exit=log_summary)
+    if code == 0 and players and players[0].failed:
+        return 1
+    return code
 
 
 if __name__ == "__main__":
