@@ -168,6 +168,12 @@ MUSCLE_PARAMETERS: dict[str, ParameterSpec] = table([
         ' wall clock, timer under use_sim_time); thread is refused under use_sim_time',
         constraints=" | ".join(TICK_SOURCES)),
     ParameterSpec(
+        'step_mode', 'tick',
+        'what runs the model steps: tick (ticks at publish_rate_hz on the node clock) or '
+        'cosim (no ticks: each stamped request on cosim/request runs the steps up to its '
+        'stamp and is answered on cosim/reply; docs/cosim.md); cosim refuses use_sim_time',
+        constraints="tick | cosim"),
+    ParameterSpec(
         'tick_thread_priority', 0,
         'real-time scheduling of the tick thread (tick_source thread): 1..99 = SCHED_FIFO at '
         "that priority, as ros2_control's controller manager does (Linux; needs CAP_SYS_NICE "
@@ -271,7 +277,7 @@ PER_MUSCLE = tuple(n for n in MUSCLE_PARAMETERS if n not in (
     "qos_command_depth", "qos_reliability",
     "qos_command_reliability", "timed_command_interpolation", "timed_command_max_lead_s",
     "max_catchup_steps", "record_path", "executor", "tick_source", "tick_thread_priority",
-    "sim_time_anchor_s"))
+    "sim_time_anchor_s", "step_mode"))
 
 
 def muscle_parameter_specs(name: str, node_values: dict) -> list[ParameterSpec]:
