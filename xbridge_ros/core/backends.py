@@ -44,7 +44,9 @@ from .numerics import (
     S_FACT,
     S_L,
     S_LCMD,
+    S_LT,
     S_N,
+    S_OFF,
     ZERO_SEARCH_LIMIT_NM,
     no_root_message,
     pack_constants,
@@ -97,6 +99,25 @@ class CellConstants:
         # moment arm of each bin for the force sum: x + x_ps, nm
         self.xv = self.x_nm[None, :] + self.xps[:, None]
         self.any_passive = bool(np.any(self.passive_code != 0))
+        # the extensions of docs/model.md (per cell; the any_* flags skip them entirely)
+        self.off_on = np.array([p.off_state for p in ps])
+        self.any_off = bool(np.any(self.off_on))
+        on = self.off_on.astype(np.float64)
+        self.k_to_off = on * arr("k_to_off_per_s")
+        self.k_to_on = on * arr("k_to_on_per_s")
+        self.k_force_rel = on * arr("off_k_force") / arr("off_force_ref_N_per_m2")
+        self.park_fraction = on * arr("off_park_fraction")
+        self.initial_off = on * arr("initial_off_fraction")
+        # the first bin with x >= off_park_x_nm (nb when none), and sum f over x >= it
+        self.park_bin = np.array([int(np.searchsorted(self.x_nm, p.off_park_x_nm - 1e-9))
+                                  for p in ps])
+        self.park_mask = (np.arange(self.x_nm.size)[None, :] >= self.park_bin[:, None]
+                          ).astype(np.float64)
+        self.titin_k = arr("titin_k_active_N_per_m2_per_nm")
+        self.any_titin = bool(np.any(self.titin_k > 0))
+        self.titin_tau_p = arr("titin_tau_passive_s")
+        self.titin_tau_a = arr("titin_tau_active_s")
+        self.park_attach_sum = _rowdot(self.f, self.park_mask)  # sum f over the parking bins
         self._kinetics_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def overlap(self, length_nm: np.ndarray | float) -> np.ndarray:
@@ -127,6 +148,30 @@ class CellConstants:
         slope = np.where(self.passive_code == 1, self.kp,
                          np.where(self.passive_code == 2, expo, 0.0))
         return np.where(L > self.Ls, slope, 0.0)
+
+    def titin_force(self, L: np.ndarray, tk: np.ndarray, L_t: np.ndarray) -> np.ndarray:
+        """Active titin stress tk max(0, L - L_t), N m^-2 (tk = f_act k_active)."""
+        return tk * np.maximum(L - L_t, 0.0)
+
+    def titin_anchor(self, dt: float, fa: np.ndarray, L: np.ndarray, L_t: np.ndarray
+                     ) -> np.ndarray:
+        """The titin anchor after dt with the length held at L (exact): L + (L_t - L)
+        exp(-dt / tau), tau = tau_passive + f_act (tau_active - tau_passive)."""
+        tau = self.titin_tau_p + fa * (self.titin_tau_a - self.titin_tau_p)
+        return L + (L_t - L) * np.exp(-dt / tau)
+
+    def off_update(self, dt: float, f_off: np.ndarray, fb0: np.ndarray, F0: np.ndarray,
+                   n0: np.ndarray, n1: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """The OFF fraction after the kinetics n0 -> n1 of one step (docs/model.md), not
+        yet capped: the exact solution of df/dt = k_off (1 - fb0 - f) - k_on' f with fb0
+        and the force F0 held, plus phi times the heads detached from the parking bins,
+        sum (n0 - n1) + A dt sum f over them (exact for the step's kinetics)."""
+        b = self.k_to_off + self.k_to_on * (1.0 + self.k_force_rel * np.maximum(F0, 0.0))
+        safe = np.where(b > 0, b, 1.0)
+        f_inf = np.where(b > 0, self.k_to_off * (1.0 - fb0) / safe, f_off)
+        relaxed = f_inf + (f_off - f_inf) * np.exp(-b * dt)
+        parked = _rowdot(n0 - n1, self.park_mask) + A * (dt * self.park_attach_sum)
+        return relaxed + self.park_fraction * parked
 
     def kinetics(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(exp(-g dt), f/g (1 - exp(-g dt))) for a validated dt (s), cached; a dt too
@@ -179,12 +224,15 @@ class NumpyBackend:
     def __init__(self, cells: CellConstants) -> None:
         self.cells = cells
 
-    def load(self, n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray, f_act: np.ndarray) -> None:
-        """Install a state (copied)."""
+    def load(self, n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray, f_act: np.ndarray,
+             f_off: np.ndarray | None = None, L_t: np.ndarray | None = None) -> None:
+        """Install a state (copied); f_off defaults to 0, the titin anchor L_t to L."""
         self.n = np.array(n, dtype=np.float64)
         self.L = np.array(L, dtype=np.float64)
         self.L_cmd = np.array(L_cmd, dtype=np.float64)
         self.f_act = np.array(f_act, dtype=np.float64)
+        self.f_off = np.zeros(self.L.shape) if f_off is None else np.array(f_off, np.float64)
+        self.L_t = self.L.copy() if L_t is None else np.array(L_t, dtype=np.float64)
 
     def prepare_step_one(self, dt: float) -> None:
         """No fast path here: every single-cell step takes the validated path."""
@@ -194,6 +242,8 @@ class NumpyBackend:
 
     def step(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, ...]:
         cl = self.cells
+        if cl.any_off or cl.any_titin:
+            return self._step_ext(dt, fa, cmd)
         decay, gain = cl.kinetics(dt)
 
         n, L = self.n, self.L
@@ -227,7 +277,7 @@ class NumpyBackend:
             res = self._slack_step(i, n[i], L[i], F0[i], target[i], fa[i],
                                    decay[i], gain[i])
             if res is not None:
-                n_new[i], L_new[i] = res
+                n_new[i], L_new[i] = res[:2]
 
         self.n = n_new
         self.L = L_new
@@ -235,18 +285,77 @@ class NumpyBackend:
         self.f_act = fa.copy()
         return cl.outputs(n_new, L_new, cmd)
 
+    def _step_ext(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`step` with the extensions of docs/model.md (the OFF state, active titin)
+        on in some cell: the same order, plus the OFF availability factor, the OFF update
+        after the kinetics (before the shift), the titin force in every total force and
+        the anchor update at the step's new length."""
+        cl = self.cells
+        decay, gain = cl.kinetics(dt)
+
+        n, L, f_off, L_t = self.n, self.L, self.f_off, self.L_t
+        tk = fa * cl.titin_k  # titin stiffness of this step (0 where off)
+        target = np.maximum(cmd, cl.min_length)
+        ds = target - L
+        fb0 = n.sum(axis=1)
+        F0 = cl.K * _rowdot(n, cl.xv) + cl.passive_force(L) + cl.titin_force(L, tk, L_t)
+        slope = cl.passive_slope(L) + np.where(L > L_t, tk, 0.0)
+        bound = F0 + ds * (cl.K * cl.compliance * fb0 + slope)
+        tol = cl.force_tolerance
+        maybe = (((F0 < -tol) & ((ds < 0) | ~cl.shortened_only))
+                 | ((ds < 0) & ((np.abs(F0) <= tol) | (bound <= 0))))
+        if np.any(maybe):
+            L_max = np.maximum(L, target)
+            maybe &= ~(cl.unloaded(fb0, L_max) & (cl.titin_force(L_max, tk, L_t) == 0.0))
+
+        fo = cl.overlap(target)
+        A = np.maximum(0.0, np.minimum(fa, fa * fo) * (1.0 - f_off) - fb0)
+        n_kin = n * decay + gain * A[:, None]
+        off_new = cl.off_update(dt, f_off, fb0, F0, n, n_kin, A) if cl.any_off else f_off
+        n_new = _shift_rows(n_kin, cl.compliance * ds / cl.dx_nm) if np.any(ds != 0) \
+            else n_kin
+        L_new = target.copy()
+
+        for i in np.flatnonzero(maybe):
+            res = self._slack_step(i, n[i], L[i], F0[i], target[i], fa[i], decay[i], gain[i],
+                                   f_off[i], tk[i], L_t[i])
+            if res is not None:
+                n_new[i], L_new[i], (n1, n2, A1) = res
+                if cl.any_off:
+                    sl = slice(i, i + 1)
+                    off_new[i] = cl.off_update(dt, f_off[sl], n1.sum()[None], F0[sl],
+                                               n1[None], n2[None], np.array([A1]))[0] \
+                        if cl.off_on[i] else f_off[i]
+
+        fb_new = n_new.sum(axis=1)
+        if cl.any_off:  # the ON pool 1 - f_bound - f_off stays >= 0 (docs/model.md)
+            off_new = np.where(cl.off_on, np.clip(np.minimum(off_new, 1.0 - fb_new), 0.0, 1.0),
+                               f_off)
+        Lt_new = cl.titin_anchor(dt, fa, L_new, L_t) if cl.any_titin else L_t
+        self.n = n_new
+        self.L = L_new
+        self.L_cmd = cmd.copy()
+        self.f_act = fa.copy()
+        self.f_off = off_new
+        self.L_t = Lt_new
+        F, Fa, Fp, fb, fo_out, L_out, slack = cl.outputs(n_new, L_new, cmd)
+        if cl.any_titin:
+            Ft = cl.titin_force(L_new, tk, Lt_new)
+            F, Fp = F + Ft, Fp + Ft
+        return F, Fa, Fp, fb, fo_out, L_out, slack
+
     def run(self, dt: float, fa: np.ndarray, cmd: np.ndarray) -> dict[str, np.ndarray]:
         T, N = fa.shape
         out = {key: np.empty((T, N), dtype=bool if key == "slack" else np.float64)
                for key in OUT_NAMES}
-        saved = (self.n, self.L, self.L_cmd, self.f_act)
+        saved = (self.n, self.L, self.L_cmd, self.f_act, self.f_off, self.L_t)
         try:
             for k in range(T):
                 r = self.step(dt, fa[k], cmd[k])
                 for j, key in enumerate(OUT_NAMES):
                     out[key][k] = r[j]
         except BaseException:
-            self.n, self.L, self.L_cmd, self.f_act = saved
+            self.n, self.L, self.L_cmd, self.f_act, self.f_off, self.L_t = saved
             raise
         return out
 
@@ -258,16 +367,20 @@ class NumpyBackend:
         return np.stack([out[key].astype(np.float64) for key in OUT_NAMES], axis=2)
 
     # ------------------------------------------------------------------ slack
-    def _cell_force(self, i: int, n_row: np.ndarray, L: float, s: float) -> float:
-        """Total force of cell i's distribution n_row, at length L, moved by s nm."""
+    def _cell_force(self, i: int, n_row: np.ndarray, L: float, s: float, tk: float = 0.0,
+                    L_t: float = 0.0) -> float:
+        """Total force of cell i's distribution n_row, at length L, moved by s nm (with
+        active titin of stiffness tk anchored at L_t when tk > 0)."""
         cl = self.cells
         p = cl.compliance[i] * s / cl.dx_nm
         shifted = _shift_row(n_row, p) if s != 0.0 else n_row
         active = cl.K[i] * float(np.dot(shifted, cl.xv[i]))
+        if tk > 0.0:
+            return active + float(cl.passive_force(L + s)[i]) + tk * max(L + s - L_t, 0.0)
         return active + float(cl.passive_force(L + s)[i])
 
     def _find_zero(self, i: int, n_row: np.ndarray, L: float, F_now: float,
-                   s_limit: float) -> float | None:
+                   s_limit: float, tk: float = 0.0, L_t: float = 0.0) -> float | None:
         """The length change s (nm) at which cell i's force first reaches zero.
 
         Searches away from s = 0: towards shortening when F_now > 0, returning
@@ -285,7 +398,7 @@ class NumpyBackend:
         if abs(F_now) <= tol:  # zero within the force tolerance
             return 0.0
         h = cl.dx_nm / cl.compliance[i]
-        f = lambda s: self._cell_force(i, n_row, L, s)  # noqa: E731
+        f = lambda s: self._cell_force(i, n_row, L, s, tk, L_t)  # noqa: E731
         if F_now > 0:
             prev_s, prev_F = 0.0, F_now
             m = 1
@@ -316,14 +429,15 @@ class NumpyBackend:
         # that never rises
 
     def _slack_step(self, i: int, n_row: np.ndarray, L: float, F0: float, target: float,
-                    fa: float, decay: np.ndarray, gain: np.ndarray
-                    ) -> tuple[np.ndarray, float] | None:
-        """The slack form of a step for cell i, or None if the step is ordinary."""
+                    fa: float, decay: np.ndarray, gain: np.ndarray, f_off: float = 0.0,
+                    tk: float = 0.0, L_t: float = 0.0) -> tuple | None:
+        """The slack form of a step for cell i, or None if the step is ordinary:
+        (new distribution, new length, (n before and after the kinetics, A of them))."""
         cl = self.cells
         ds = target - L
         tol = cl.force_tolerance[i]
         if F0 > tol:
-            s0 = self._find_zero(i, n_row, L, F0, ds)
+            s0 = self._find_zero(i, n_row, L, F0, ds, tk, L_t)
             if s0 is None:
                 return None
         elif F0 >= -tol:  # zero force within the tolerance
@@ -333,20 +447,23 @@ class NumpyBackend:
         else:
             if ds >= 0 and cl.shortened_only[i]:  # held or lengthened: not slack
                 return None
-            s0 = self._find_zero(i, n_row, L, F0, -math.inf)
+            s0 = self._find_zero(i, n_row, L, F0, -math.inf, tk, L_t)
             if L + s0 <= target:
                 return None
         L1 = L + s0
         c = cl.compliance[i]
         n1 = _shift_row(n_row, c * s0 / cl.dx_nm) if s0 != 0.0 else n_row
         fo1 = float(cl.overlap(L1)[i])
-        A1 = max(0.0, min(fa, fa * fo1) - float(n1.sum()))
+        if cl.off_on[i]:
+            A1 = max(0.0, min(fa, fa * fo1) * (1.0 - f_off) - float(n1.sum()))
+        else:
+            A1 = max(0.0, min(fa, fa * fo1) - float(n1.sum()))
         n2 = n1 * decay + gain * A1
-        F1 = self._cell_force(i, n2, L1, 0.0)
-        s1 = self._find_zero(i, n2, L1, F1, target - L1)
+        F1 = self._cell_force(i, n2, L1, 0.0, tk, L_t)
+        s1 = self._find_zero(i, n2, L1, F1, target - L1, tk, L_t)
         L_new = target if s1 is None else max(L1 + s1, target)
         n3 = _shift_row(n2, c * (L_new - L1) / cl.dx_nm) if L_new != L1 else n2
-        return n3, L_new
+        return n3, L_new, (n1, n2, A1)
 
 
 # -------------------------------------------------------------------- numba
@@ -382,9 +499,19 @@ class NumbaBackend:
     def f_act(self) -> np.ndarray:
         return self.S[:, S_FACT]
 
-    def load(self, n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray, f_act: np.ndarray) -> None:
-        """Install a state (packed into a new S; the cached sums are recomputed)."""
-        self.S = pack_state(n, L, L_cmd, f_act)
+    @property
+    def f_off(self) -> np.ndarray:
+        return self.S[:, S_OFF]
+
+    @property
+    def L_t(self) -> np.ndarray:
+        return self.S[:, S_LT]
+
+    def load(self, n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray, f_act: np.ndarray,
+             f_off: np.ndarray | None = None, L_t: np.ndarray | None = None) -> None:
+        """Install a state (packed into a new S; the cached sums are recomputed); f_off
+        defaults to 0, the titin anchor L_t to L."""
+        self.S = pack_state(n, L, L_cmd, f_act, f_off, L_t)
 
     def constants(self, dt: float) -> np.ndarray:
         """The kernels' constants array for a validated dt (cached)."""

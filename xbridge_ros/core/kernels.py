@@ -56,20 +56,30 @@ from .numerics import (  # noqa: E402, F401  (re-exported: the model reads them 
     P_DT,
     P_DX,
     P_FALLOFF,
+    P_FPARK,
     P_FTOL,
+    P_IPARK,
     P_K,
+    P_KFR,
     P_KP,
+    P_KTOFF,
+    P_KTON,
     P_LS,
     P_LSCALE,
     P_MAXOV,
     P_MINFB,
     P_MINL,
+    P_OFF,
     P_OFFSET,
     P_PCODE,
+    P_PHI,
     P_SHORTONLY,
     P_SIGMA,
+    P_TAUA,
+    P_TAUP,
     P_THICK,
     P_THIN,
+    P_TKA,
     ROOT_MAX_ITERATIONS,
     ROOT_TOLERANCE_NM,
     S_D,
@@ -77,7 +87,9 @@ from .numerics import (  # noqa: E402, F401  (re-exported: the model reads them 
     S_FB,
     S_L,
     S_LCMD,
+    S_LT,
     S_N,
+    S_OFF,
     S_OK,
     TINY,
     ZERO_SEARCH_LIMIT_NM,
@@ -116,27 +128,34 @@ def _inline(fn):
 
 # ------------------------------------------------------------------ physics
 @_inline
-def _passive(c, L):
+def _passive(c, L, tk, tL):
+    """Passive force at L plus active titin tk max(0, L - tL) (docs/model.md; tk = 0: off,
+    nothing added)."""
     # no passive force below the slack length (as backends.CellConstants.passive_force)
     code = c[P_PCODE]
     d = max(L - c[P_LS], 0.0)
     if code == 1.0:
-        return c[P_OFFSET] + c[P_KP] * d
-    if code == 2.0:
-        return c[P_OFFSET] + c[P_SIGMA] * math.expm1(d / c[P_LSCALE])
-    return c[P_OFFSET]
+        p = c[P_OFFSET] + c[P_KP] * d
+    elif code == 2.0:
+        p = c[P_OFFSET] + c[P_SIGMA] * math.expm1(d / c[P_LSCALE])
+    else:
+        p = c[P_OFFSET]
+    if tk > 0.0:
+        p = p + tk * max(L - tL, 0.0)
+    return p
 
 
 @_inline
-def _passive_slope(c, L):
+def _passive_slope(c, L, tk, tL):
     code = c[P_PCODE]
+    t = tk if (tk > 0.0 and L > tL) else 0.0
     if L <= c[P_LS]:
-        return 0.0
+        return t
     if code == 1.0:
-        return c[P_KP]
+        return c[P_KP] + t
     if code == 2.0:
-        return c[P_SIGMA] / c[P_LSCALE] * math.exp((L - c[P_LS]) / c[P_LSCALE])
-    return 0.0
+        return c[P_SIGMA] / c[P_LSCALE] * math.exp((L - c[P_LS]) / c[P_LSCALE]) + t
+    return t
 
 
 @_inline
@@ -314,7 +333,7 @@ def _kinetics_sums(src, c, A, dst):
 
 
 @_inline
-def _force_in(c, L, s, Da, Db, k_lo):
+def _force_in(c, L, s, Da, Db, k_lo, tk, tL):
     """Total force at length L + s of a distribution moved by s nm, within one bin segment.
 
     The moved distribution is linear in the interpolation weight, so its force sum
@@ -327,11 +346,11 @@ def _force_in(c, L, s, Da, Db, k_lo):
         w = 0.0
     elif w > 1.0:
         w = 1.0
-    return c[P_K] * ((1.0 - w) * Da + w * Db) + _passive(c, L + s)
+    return c[P_K] * ((1.0 - w) * Da + w * Db) + _passive(c, L + s, tk, tL)
 
 
 @_jit
-def _find_zero(n, c, L, D0, fb, F_now, s_limit):
+def _find_zero(n, c, L, D0, fb, F_now, s_limit, tk, tL):
     """backends.NumpyBackend._find_zero: (s, status), status OK, NONE or NO_ROOT.
 
     D0 = _dot(n, c) and fb = _sum(n), up to rounding. The bracket walk steps over
@@ -399,9 +418,9 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
         if short:
             if s <= s_limit:
                 s = s_limit
-                Fs = _force_in(c, L, s, D, D_prev, -m)
+                Fs = _force_in(c, L, s, D, D_prev, -m, tk, tL)
             else:
-                Fs = c[P_K] * D + _passive(c, L + s)
+                Fs = c[P_K] * D + _passive(c, L + s, tk, tL)
             if Fs <= 0:
                 a, fa, b, fb_ = s, Fs, s_prev, F_prev
                 Da, Db, k_lo = D, D_prev, -m
@@ -409,7 +428,7 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
             if s == s_limit:
                 return 0.0, NONE
         else:
-            Fs = c[P_K] * D + _passive(c, L + s)
+            Fs = c[P_K] * D + _passive(c, L + s, tk, tL)
             if Fs >= 0:
                 a, fa, b, fb_ = s_prev, F_prev, s, Fs
                 Da, Db, k_lo = D_prev, D, m - 1
@@ -426,7 +445,7 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
     if c[P_PCODE] != 2.0 and b - a > ROOT_TOLERANCE_NM:
         x = (a * fb_ - b * fa) / (fb_ - fa)
         if a < x < b:
-            fx = _force_in(c, L, x, Da, Db, k_lo)
+            fx = _force_in(c, L, x, Da, Db, k_lo, tk, tL)
             if abs(fx) <= tol:
                 return x, OK
             est = x - fx * ((b - a) / (fb_ - fa))
@@ -437,7 +456,7 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
             else:
                 y = est + margin
             if a < y < b and abs(y - x) <= ROOT_TOLERANCE_NM:
-                fy = _force_in(c, L, y, Da, Db, k_lo)
+                fy = _force_in(c, L, y, Da, Db, k_lo, tk, tL)
                 if (fy > 0) != (fx > 0) or fy == 0.0:
                     if fx >= 0:
                         return x, OK
@@ -453,7 +472,7 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
         x = (a * fb_ - b * fa) / (fb_ - fa)
         if not (a < x < b):
             x = 0.5 * (a + b)
-        fx = _force_in(c, L, x, Da, Db, k_lo)
+        fx = _force_in(c, L, x, Da, Db, k_lo, tk, tL)
         if abs(fx) <= tol:
             return x, OK
         if (fx > 0) == (fb_ > 0):
@@ -470,26 +489,28 @@ def _find_zero(n, c, L, D0, fb, F_now, s_limit):
 
 
 @_jit
-def _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst):
-    """backends.NumpyBackend._slack_step: (L_new, status); on OK the new distribution is in dst."""
+def _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst, foff, tk, tL):
+    """backends.NumpyBackend._slack_step: (L_new, status, f_off); on OK the new distribution
+    is in dst (f_off: the OFF fraction after the step's kinetics, not yet capped, when the
+    OFF state is on; else foff unchanged)."""
     ds = target - L
     tol = c[P_FTOL]
     if F0 > tol:
-        s0, st = _find_zero(n, c, L, D0, fb0, F0, ds)
+        s0, st = _find_zero(n, c, L, D0, fb0, F0, ds, tk, tL)
         if st != OK:
-            return 0.0, st
+            return 0.0, st, foff
     elif F0 >= -tol:  # zero force within the tolerance
         if ds >= 0:
-            return 0.0, NONE
+            return 0.0, NONE, foff
         s0 = 0.0
     else:
         if ds >= 0 and c[P_SHORTONLY] != 0.0:  # held or lengthened: not slack
-            return 0.0, NONE
-        s0, st = _find_zero(n, c, L, D0, fb0, F0, -math.inf)
+            return 0.0, NONE, foff
+        s0, st = _find_zero(n, c, L, D0, fb0, F0, -math.inf, tk, tL)
         if st != OK:
-            return 0.0, st
+            return 0.0, st, foff
         if L + s0 <= target:
-            return 0.0, NONE
+            return 0.0, NONE, foff
     L1 = L + s0
     cf = c[P_C]
     dx = c[P_DX]
@@ -501,12 +522,17 @@ def _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst):
         n1 = n
         fb1 = fb0
     fo1 = _overlap(c, L1)
-    A1 = max(0.0, min(fa, fa * fo1) - fb1)
+    if c[P_OFF] != 0.0:
+        A1 = max(0.0, min(fa, fa * fo1) * (1.0 - foff) - fb1)
+    else:
+        A1 = max(0.0, min(fa, fa * fo1) - fb1)
     D2, fb2 = _kinetics_sums(n1, c, A1, w2)
-    F1 = c[P_K] * D2 + _passive(c, L1)
-    s1, st = _find_zero(w2, c, L1, D2, fb2, F1, target - L1)
+    if c[P_OFF] != 0.0:
+        foff = _off_step(c, foff, fb1, F0, n1, w2, A1)
+    F1 = c[P_K] * D2 + _passive(c, L1, tk, tL)
+    s1, st = _find_zero(w2, c, L1, D2, fb2, F1, target - L1, tk, tL)
     if st == NO_ROOT:
-        return 0.0, st
+        return 0.0, st, foff
     if st == NONE:
         L_new = target
     else:
@@ -516,43 +542,90 @@ def _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst):
     else:
         for j in range(n.size):
             dst[j] = w2[j]
-    return L_new, OK
-
-
-@_jit
-def _cell_step(n, c, L, fb0, D0, fa, cmd, w1, w2, dst):
-    """One step of one cell from distribution n at length L into dst: (L_new, status).
-
-    fb0 = _sum(n) and D0 = _dot(n, c), the sums the previous step output.
-    """
-    target = max(cmd, c[P_MINL])
-    ds = target - L
-    F0 = c[P_K] * D0 + _passive(c, L)
-    tol = c[P_FTOL]
-    if (F0 < -tol and (ds < 0 or c[P_SHORTONLY] == 0.0)) or (ds < 0 and (abs(F0) <= tol or
-                                 F0 + ds * (c[P_K] * c[P_C] * fb0 + _passive_slope(c, L)) <= 0)):
-        # unless unloaded: nothing bound, no passive force up to max(L, target)
-        if not (fb0 < c[P_MINFB] and _passive(c, max(L, target)) == 0.0):
-            L_new, st = _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst)
-            if st != NONE:
-                return L_new, st
-    fo = _overlap(c, target)
-    A = max(0.0, min(fa, fa * fo) - fb0)
-    if ds != 0:
-        _kinetics(n, c, A, w1)
-        _shift(w1, c[P_C] * ds / c[P_DX], dst)
-    else:
-        _kinetics(n, c, A, dst)
-    return target, OK
+    return L_new, OK, foff
 
 
 @_inline
-def _outputs(n, c, L, cmd, out):
+def _off_step(c, foff, fb0, F0, src, kin, A):
+    """backends.CellConstants.off_update for one cell (docs/model.md): the exact OFF
+    relaxation with fb0 and F0 held, plus phi times the heads detached from the parking
+    bins over the kinetics src -> kin (sum (src - kin) + A dt sum f over them)."""
+    b = c[P_KTOFF] + c[P_KTON] * (1.0 + c[P_KFR] * max(F0, 0.0))
+    if b > 0.0:
+        f_inf = c[P_KTOFF] * (1.0 - fb0) / b
+        foff = f_inf + (foff - f_inf) * math.exp(-b * c[P_DT])
+    nb = src.size
+    acc = 0.0
+    for j in range(int(c[P_IPARK]), nb):
+        acc += src[j] - kin[j]
+    return foff + c[P_PHI] * (acc + A * c[P_FPARK])
+
+
+@_inline
+def _off_cap(foff, fb):
+    """The OFF fraction kept in [0, 1 - f_bound] (the ON pool >= 0; docs/model.md)."""
+    cap = 1.0 - fb
+    if foff > cap:
+        foff = cap
+    if foff < 0.0:
+        return 0.0
+    if foff > 1.0:
+        return 1.0
+    return foff
+
+
+@_inline
+def _anchor(c, fa, L, tL):
+    """The titin anchor after one step with the length held at L (exact)."""
+    tau = c[P_TAUP] + fa * (c[P_TAUA] - c[P_TAUP])
+    return L + (tL - L) * math.exp(-c[P_DT] / tau)
+
+
+@_jit
+def _cell_step(n, c, L, fb0, D0, fa, cmd, w1, w2, dst, foff, tk, tL):
+    """One step of one cell from distribution n at length L into dst: (L_new, status,
+    f_off after the kinetics, not yet capped (foff itself when the OFF state is off)).
+
+    fb0 = _sum(n) and D0 = _dot(n, c), the sums the previous step output; foff the OFF
+    fraction, tk = f_act k_titin and tL the titin anchor (tk = 0: titin off).
+    """
+    target = max(cmd, c[P_MINL])
+    ds = target - L
+    F0 = c[P_K] * D0 + _passive(c, L, tk, tL)
+    tol = c[P_FTOL]
+    if (F0 < -tol and (ds < 0 or c[P_SHORTONLY] == 0.0)) or (ds < 0 and (abs(F0) <= tol or
+                     F0 + ds * (c[P_K] * c[P_C] * fb0 + _passive_slope(c, L, tk, tL)) <= 0)):
+        # unless unloaded: nothing bound, no passive force up to max(L, target)
+        if not (fb0 < c[P_MINFB] and _passive(c, max(L, target), tk, tL) == 0.0):
+            L_new, st, f1 = _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst, foff,
+                                        tk, tL)
+            if st != NONE:
+                return L_new, st, f1
+    fo = _overlap(c, target)
+    off = c[P_OFF] != 0.0
+    if off:
+        A = max(0.0, min(fa, fa * fo) * (1.0 - foff) - fb0)
+    else:
+        A = max(0.0, min(fa, fa * fo) - fb0)
+    if ds != 0:
+        _kinetics(n, c, A, w1)
+        if off:
+            foff = _off_step(c, foff, fb0, F0, n, w1, A)
+        _shift(w1, c[P_C] * ds / c[P_DX], dst)
+    else:
+        _kinetics(n, c, A, dst)
+        if off:
+            foff = _off_step(c, foff, fb0, F0, n, dst, A)
+    return target, OK, foff
+
+
+@_inline
+def _outputs(n, c, L, cmd, out, tk, tL):
     """Write the step outputs of distribution n at length L into out; return (sum n, D)."""
     D = _dot(n, c)
     fb = _sum(n)
     active = c[P_K] * D
-    passive = _passive(c, L)
+    passive = _passive(c, L, tk, tL)
     out[0] = active + passive
     out[1] = active
     out[2] = passive
@@ -592,15 +665,23 @@ def _step_one(S, C, fa, cmd):
     fb0, D0 = _sums(s, c)
     n = s[S_N:]
     dst = work[2 * nb:3 * nb]
-    L_new, st = _cell_step(n, c, s[S_L], fb0, D0, fa, cmd, work[:nb], work[nb:2 * nb], dst)
+    tk = fa * c[P_TKA]
+    tL = s[S_LT]
+    L_new, st, foff = _cell_step(n, c, s[S_L], fb0, D0, fa, cmd, work[:nb], work[nb:2 * nb],
+                                 dst, s[S_OFF], tk, tL)
     if st != OK:
         return st, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, fa, cmd, 0.0
     D = _dot(dst, c)
     fb = _sum(dst)
     for j in range(nb):
         n[j] = dst[j]
+    if c[P_OFF] != 0.0:
+        s[S_OFF] = _off_cap(foff, fb)
+    if c[P_TKA] > 0.0:
+        tL = _anchor(c, fa, L_new, tL)
+        s[S_LT] = tL
     active = c[P_K] * D
-    passive = _passive(c, L_new)
+    passive = _passive(c, L_new, tk, tL)
     s[S_L] = L_new
     s[S_LCMD] = cmd
     s[S_FACT] = fa
@@ -617,7 +698,9 @@ def _frozen():
     return (ROOT_TOLERANCE_NM, ROOT_MAX_ITERATIONS, ZERO_SEARCH_LIMIT_NM, TINY,
             P_THIN, P_THICK, P_MAXOV, P_FALLOFF, P_K, P_C, P_MINL, P_PCODE, P_KP, P_LS,
             P_SIGMA, P_LSCALE, P_OFFSET, P_DX, P_FTOL, P_MINFB, P_DT, P_SHORTONLY, C_XV, S_N,
-            S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT)
+            S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT,
+            P_OFF, P_KTOFF, P_KTON, P_KFR, P_PHI, P_IPARK, P_FPARK, P_TKA, P_TAUP, P_TAUA,
+            S_OFF, S_LT)
 
 
 def _code_digest(fn) -> int:
@@ -668,11 +751,19 @@ def step_cells(S, C, fa, cmd, S_out, out):
         c = C[i]
         fb0, D0 = _sums(s, c)
         dst = S_out[i, S_N:]
-        L_new, st = _cell_step(s[S_N:], c, s[S_L], fb0, D0, fa[i], cmd[i], work[:nb],
-                               work[nb:2 * nb], dst)
+        tk = fa[i] * c[P_TKA]
+        tL = s[S_LT]
+        L_new, st, foff = _cell_step(s[S_N:], c, s[S_L], fb0, D0, fa[i], cmd[i], work[:nb],
+                                     work[nb:2 * nb], dst, s[S_OFF], tk, tL)
         if st != OK:
             return i
-        fb, D = _outputs(dst, c, L_new, cmd[i], out[i])
+        if c[P_TKA] > 0.0:
+            tL = _anchor(c, fa[i], L_new, tL)
+        fb, D = _outputs(dst, c, L_new, cmd[i], out[i], tk, tL)
+        if c[P_OFF] != 0.0:
+            foff = _off_cap(foff, fb)
+        S_out[i, S_OFF] = foff
+        S_out[i, S_LT] = tL
         S_out[i, S_L] = L_new
         S_out[i, S_LCMD] = cmd[i]
         S_out[i, S_FACT] = fa[i]
@@ -705,14 +796,26 @@ def run_cells(S, C, fa, cmd, out):
         for j in range(nb):
             cur[j] = s[S_N + j]
         L = s[S_L]
+        foff = s[S_OFF]
+        tL = s[S_LT]
+        off = c[P_OFF] != 0.0
+        titin = c[P_TKA] > 0.0
         for k in range(T):
-            L, st = _cell_step(cur, c, L, fb, D, fa[k, i], cmd[k, i], w1, w2, nxt)
+            tk = fa[k, i] * c[P_TKA]
+            L, st, foff = _cell_step(cur, c, L, fb, D, fa[k, i], cmd[k, i], w1, w2, nxt, foff,
+                                     tk, tL)
             if st != OK:
                 return T * i + k
-            fb, D = _outputs(nxt, c, L, cmd[k, i], out[k, i])
+            if titin:
+                tL = _anchor(c, fa[k, i], L, tL)
+            fb, D = _outputs(nxt, c, L, cmd[k, i], out[k, i], tk, tL)
+            if off:
+                foff = _off_cap(foff, fb)
             cur, nxt = nxt, cur
         for j in range(nb):
             s[S_N + j] = cur[j]
+        s[S_OFF] = foff
+        s[S_LT] = tL
         s[S_L] = L
         s[S_FB] = fb
         s[S_D] = D

@@ -244,15 +244,20 @@ class HalfSarcomereBatch:
             check.check_lengths(self._initial_length, "length_nm")
         n = np.zeros((self.n_cells, self.x_nm.size))
         L = np.maximum(self._initial_length.copy(), self._cells.min_length)
-        self._load(n, L, self._initial_length.copy(), np.zeros(self.n_cells), 0.0, 0)
+        self._load(n, L, self._initial_length.copy(), np.zeros(self.n_cells), 0.0, 0,
+                   self._cells.initial_off.copy(), L.copy())
 
     def _load(self, n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray, f_act: np.ndarray,
-              time_s: float, steps: int) -> None:
-        self._impl.load(n, L, L_cmd, f_act)
+              time_s: float, steps: int, f_off: np.ndarray | None = None,
+              L_t: np.ndarray | None = None) -> None:
+        self._impl.load(n, L, L_cmd, f_act, f_off, L_t)
         self._time_s = time_s
         self._steps = steps
-        self._last = self._result(self._cells.outputs(n, L, L_cmd), L_cmd.copy(),
-                                  f_act.copy())
+        out = self._cells.outputs(n, L, L_cmd)
+        if self._cells.any_titin:
+            Ft = self._cells.titin_force(L, f_act * self._cells.titin_k, self._impl.L_t)
+            out = (out[0] + Ft, out[1], out[2] + Ft) + tuple(out[3:])
+        self._last = self._result(out, L_cmd.copy(), f_act.copy())
 
     # ------------------------------------------------------------- accessors
     @property
@@ -264,6 +269,17 @@ class HalfSarcomereBatch:
     def hs_length_nm(self) -> np.ndarray:
         """Current half-sarcomere lengths, nm (a copy)."""
         return self._impl.L.copy()
+
+    @property
+    def off_fraction(self) -> np.ndarray:
+        """f_off per cell: the fraction of heads in the myosin OFF state (docs/model.md;
+        0 where the OFF state is off), a copy."""
+        return self._impl.f_off.copy()
+
+    @property
+    def titin_anchor_nm(self) -> np.ndarray:
+        """The active-titin anchor length L_t per cell, nm (docs/model.md), a copy."""
+        return self._impl.L_t.copy()
 
     @property
     def time_s(self) -> float:
@@ -302,12 +318,19 @@ class HalfSarcomereBatch:
     def get_state(self) -> dict[str, Any]:
         """Everything :meth:`set_state` needs to continue bit-identically (copies)."""
         impl = self._impl
-        return {
+        state = {
             "n": impl.n.copy(), "hs_length_nm": impl.L.copy(),
             "cmd_length_nm": impl.L_cmd.copy(), "f_act": impl.f_act.copy(),
             "initial_length_nm": self._initial_length.copy(),
             "time_s": self._time_s, "step_count": self._steps,
         }
+        # the extensions' state only where one is on: the state of every other model
+        # (and of every recording made before) keeps its keys
+        if self._cells.any_off:
+            state["f_off"] = impl.f_off.copy()
+        if self._cells.any_titin:
+            state["titin_anchor_nm"] = impl.L_t.copy()
+        return state
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state` (of a batch of the same shape)."""
@@ -316,16 +339,22 @@ class HalfSarcomereBatch:
         if n.shape != shape:
             raise ModelInputError(f"state n has shape {n.shape}, this batch needs {shape}")
         vectors = {}
-        for key in ("hs_length_nm", "cmd_length_nm", "f_act", "initial_length_nm"):
+        keys = ["hs_length_nm", "cmd_length_nm", "f_act", "initial_length_nm"]
+        keys += [k for k in ("f_off", "titin_anchor_nm") if k in state]
+        for key in keys:
             v = np.array(state[key], dtype=np.float64).reshape(-1)
             if v.shape != (self.n_cells,):
                 raise ModelInputError(f"state {key} has shape {v.shape}, need ({self.n_cells},)")
             vectors[key] = v.copy()
         if not (np.all(np.isfinite(n)) and np.all(n >= 0)):
             raise ModelInputError("state n must be finite and >= 0")
+        f_off = vectors.get("f_off")
+        if f_off is not None and not np.all((f_off >= 0) & (f_off <= 1)):
+            raise ModelInputError("state f_off must be in [0, 1]")
         self._initial_length = vectors["initial_length_nm"]
         self._load(n, vectors["hs_length_nm"], vectors["cmd_length_nm"], vectors["f_act"],
-                   float(state["time_s"]), int(state["step_count"]))
+                   float(state["time_s"]), int(state["step_count"]), f_off,
+                   vectors.get("titin_anchor_nm"))
 
     # ---------------------------------------------------------------- physics
     def overlap(self, length_nm: np.ndarray | float) -> np.ndarray:

@@ -8,10 +8,12 @@ only (never numba).
 
 Array layouts (one row per cell, float64, C-contiguous):
 
-* state ``S``: ``[L, L_cmd, f_act, sum(n), sum(n (x + x_ps)), cached, n_0 .. n_{nb-1}]``
-  (:data:`S_N` is where n starts). The two sums are the last step's outputs, which
-  the next step needs again; ``cached`` is 1 when they are valid (0 after a new
-  state is packed), and the kernels recompute them, by the same function, when not;
+* state ``S``: ``[L, L_cmd, f_act, sum(n), sum(n (x + x_ps)), cached, f_off, L_t,
+  n_0 .. n_{nb-1}]`` (:data:`S_N` is where n starts). The two sums are the last step's
+  outputs, which the next step needs again; ``cached`` is 1 when they are valid (0 after
+  a new state is packed), and the kernels recompute them, by the same function, when
+  not; ``f_off`` (the OFF fraction) and ``L_t`` (the titin anchor, nm) are the state of
+  the extensions of docs/model.md, read and written only when they are on;
 * constants ``C`` for one dt: ``[params (:data:`C_XV` values) | x + x_ps | exp(-g dt) |
   f/g (1 - exp(-g dt))]``, the params at the indices ``P_*`` (:func:`pack_constants`).
 """
@@ -37,11 +39,18 @@ P_THIN, P_THICK, P_MAXOV, P_FALLOFF, P_K, P_C, P_MINL, P_PCODE = 0, 1, 2, 3, 4, 
 P_KP, P_LS, P_SIGMA, P_LSCALE, P_OFFSET, P_DX = 8, 9, 10, 11, 12, 13
 P_FTOL, P_MINFB, P_DT = 14, 15, 16  # force tolerance, slack_min_bound_fraction, dt (s)
 P_SHORTONLY = 17  # slack_only_when_shortened (1.0 / 0.0)
+# the extensions (docs/model.md): OFF state switch (1.0 / 0.0), k_to_off, k_to_on (s^-1),
+# off_k_force / off_force_ref (m^2 N^-1), the parked fraction phi, the first parking bin
+# (as a float), dt * sum of f over the parking bins; titin k_active (0: off), tau_passive,
+# tau_active (s)
+P_OFF, P_KTOFF, P_KTON, P_KFR, P_PHI, P_IPARK, P_FPARK = 18, 19, 20, 21, 22, 23, 24
+P_TKA, P_TAUP, P_TAUA = 25, 26, 27
 #: where x + x_ps starts in a constants row (then decay, then gain, nb values each)
-C_XV = 24  # (a multiple of 8: the per-bin arrays start 64-byte aligned in a row)
-#: where n starts in a state row; before it: L, L_cmd, f_act, sum n, sum n (x + x_ps), cached
-S_N = 6
-S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK = 0, 1, 2, 3, 4, 5
+C_XV = 32  # (a multiple of 8: the per-bin arrays start 64-byte aligned in a row)
+#: where n starts in a state row; before it: L, L_cmd, f_act, sum n, sum n (x + x_ps),
+#: cached, f_off, L_t
+S_N = 8
+S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK, S_OFF, S_LT = 0, 1, 2, 3, 4, 5, 6, 7
 #: output columns of the kernels, per cell and step
 OUT_NAMES = ("force", "force_active", "force_passive", "f_bound", "f_overlap", "hs_length",
              "slack")
@@ -69,6 +78,10 @@ def constant_columns(cells) -> dict[int, np.ndarray]:
         P_OFFSET: cells.offset, P_DX: np.full(cells.n_cells, cells.dx_nm),
         P_FTOL: cells.force_tolerance, P_MINFB: cells.min_bound,
         P_SHORTONLY: cells.shortened_only.astype(np.float64),
+        P_OFF: cells.off_on.astype(np.float64), P_KTOFF: cells.k_to_off,
+        P_KTON: cells.k_to_on, P_KFR: cells.k_force_rel, P_PHI: cells.park_fraction,
+        P_IPARK: cells.park_bin.astype(np.float64), P_TKA: cells.titin_k,
+        P_TAUP: cells.titin_tau_p, P_TAUA: cells.titin_tau_a,
     }
 
 
@@ -79,19 +92,24 @@ def pack_constants(cells, dt: float, decay: np.ndarray, gain: np.ndarray) -> np.
     for col, v in constant_columns(cells).items():
         C[:, col] = v
     C[:, P_DT] = dt
+    C[:, P_FPARK] = dt * cells.park_attach_sum
     C[:, C_XV:C_XV + nb] = cells.xv
     C[:, C_XV + nb:C_XV + 2 * nb] = np.where(decay < TINY, 0.0, decay)
     C[:, C_XV + 2 * nb:] = np.where(gain < TINY, 0.0, gain)
     return C
 
 
-def pack_state(n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray, f_act: np.ndarray
+def pack_state(n: np.ndarray, L: np.ndarray, L_cmd: np.ndarray, f_act: np.ndarray,
+               f_off: np.ndarray | None = None, L_t: np.ndarray | None = None
                ) -> np.ndarray:
-    """The state array S of the kernels (cached sums marked invalid)."""
+    """The state array S of the kernels (cached sums marked invalid); f_off defaults to
+    0, the titin anchor L_t to L."""
     S = np.zeros((n.shape[0], S_N + n.shape[1]))
     S[:, S_L] = L
     S[:, S_LCMD] = L_cmd
     S[:, S_FACT] = f_act
+    S[:, S_OFF] = 0.0 if f_off is None else f_off
+    S[:, S_LT] = L if L_t is None else L_t
     S[:, S_N:] = n
     return S
 
@@ -101,4 +119,6 @@ def fingerprint() -> tuple:
     return (ROOT_TOLERANCE_NM, ROOT_MAX_ITERATIONS, ZERO_SEARCH_LIMIT_NM, TINY,
             P_THIN, P_THICK, P_MAXOV, P_FALLOFF, P_K, P_C, P_MINL, P_PCODE, P_KP, P_LS,
             P_SIGMA, P_LSCALE, P_OFFSET, P_DX, P_FTOL, P_MINFB, P_DT, P_SHORTONLY, C_XV, S_N,
-            S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT)
+            S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT,
+            P_OFF, P_KTOFF, P_KTON, P_KFR, P_PHI, P_IPARK, P_FPARK, P_TKA, P_TAUP, P_TAUA,
+            S_OFF, S_LT)

@@ -18,7 +18,7 @@ from typing import Any
 #: Boltzmann constant, J K^-1.
 BOLTZMANN_J_PER_K = 1.381e-23
 
-RATE_SETS = ("thesis", "gaussian_quartic")
+RATE_SETS = ("thesis", "gaussian_quartic", "thesis_cliff")
 PASSIVE_MODES = ("off", "linear", "exponential")
 
 
@@ -53,6 +53,18 @@ class HalfSarcomereParams:
           ``detach_pos_coeff_per_s_nm3`` (x - ``detach_pos_x_nm``)^3 above it.
         * ``"gaussian_quartic"``: f(x) = ``k1_per_s`` * dx * exp(-k_cb x^2 / (2e18 kT)),
           g(x) = ``k2_per_s`` + ``k3_per_s_nm4`` (x + x_ps)^4.
+        * ``"thesis_cliff"``: the thesis shapes, but g(x) = ``detach_cliff_per_s`` for
+          x >= ``detach_cliff_x_nm`` (a forcible-detachment cliff; docs/model.md).
+    Myosin OFF state (docs/model.md; off unless ``off_state``)
+        ``off_state`` (bool), ``k_to_off_per_s`` (ON -> OFF), ``k_to_on_per_s`` (OFF -> ON,
+        times 1 + ``off_k_force`` max(F, 0) / ``off_force_ref_N_per_m2``),
+        ``off_park_fraction`` (share, 0..1, of the heads detached from strains at or
+        beyond ``off_park_x_nm`` that park OFF), ``initial_off_fraction`` (0..1, after
+        reset).
+    Active titin (docs/model.md; off while ``titin_k_active_N_per_m2_per_nm`` is 0)
+        force f_act ``titin_k_active_N_per_m2_per_nm`` max(0, L - L_t), the anchor L_t
+        following L with the time constant ``titin_tau_passive_s`` + f_act
+        (``titin_tau_active_s`` - ``titin_tau_passive_s``).
     Passive force
         ``passive_mode`` ``"off"`` (thesis), ``"linear"``:
         ``k_passive_N_per_m2_per_nm`` * (L - ``passive_slack_length_nm``), or
@@ -109,6 +121,22 @@ class HalfSarcomereParams:
     k1_per_s: float = 200.0
     k2_per_s: float = 3.0
     k3_per_s_nm4: float = 0.01
+    # forcible-detachment cliff (rate_set "thesis_cliff" only)
+    detach_cliff_x_nm: float = 10.0
+    detach_cliff_per_s: float = 5000.0
+    # myosin OFF state (docs/model.md): off unless off_state
+    off_state: bool = False
+    k_to_off_per_s: float = 0.0
+    k_to_on_per_s: float = 0.0
+    off_k_force: float = 0.0
+    off_force_ref_N_per_m2: float = 1.62e5
+    off_park_fraction: float = 0.0
+    off_park_x_nm: float = 1.0
+    initial_off_fraction: float = 0.0
+    # active titin (docs/model.md): off while titin_k_active_N_per_m2_per_nm == 0
+    titin_k_active_N_per_m2_per_nm: float = 0.0
+    titin_tau_passive_s: float = 0.01
+    titin_tau_active_s: float = 10.0
     # numerics: the time step the parameter set is meant to run at (0 = no recommendation)
     recommended_dt_s: float = 0.0
     # passive force
@@ -142,7 +170,8 @@ class HalfSarcomereParams:
         positive = (
             "dx_nm", "thin_filament_nm", "thick_filament_nm", "head_density_per_m2",
             "k_cb_N_per_m", "temperature_K", "compliance_factor", "max_rate_per_s",
-            "passive_length_scale_nm", "min_length_nm",
+            "passive_length_scale_nm", "min_length_nm", "off_force_ref_N_per_m2",
+            "titin_tau_passive_s", "titin_tau_active_s",
         )
         for name in positive:
             if getattr(self, name) <= 0:
@@ -153,6 +182,8 @@ class HalfSarcomereParams:
             "detach_neg_coeff_per_s_nm3", "detach_pos_coeff_per_s_nm3", "k1_per_s",
             "k2_per_s", "k3_per_s_nm4", "k_passive_N_per_m2_per_nm",
             "passive_sigma_N_per_m2", "passive_offset_N_per_m2", "recommended_dt_s",
+            "detach_cliff_per_s", "k_to_off_per_s", "k_to_on_per_s", "off_k_force",
+            "titin_k_active_N_per_m2_per_nm",
         )
         for name in non_negative:
             if getattr(self, name) < 0:
@@ -181,6 +212,22 @@ class HalfSarcomereParams:
                 f"parameter detach_pos_x_nm={self.detach_pos_x_nm!r} must be >= "
                 f"detach_neg_x_nm={self.detach_neg_x_nm!r}")
         self._validate_slack()
+        self._validate_extensions()
+
+    def _validate_extensions(self) -> None:
+        """The OFF state's switch a bool and its fractions in [0, 1] (the rates and the
+        titin stiffness are checked with the other non-negative values)."""
+        if not isinstance(self.off_state, bool):
+            raise ParameterError(f"parameter off_state={self.off_state!r} is not true or false")
+        for name in ("off_park_fraction", "initial_off_fraction"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ParameterError(
+                    f"parameter {name}={getattr(self, name)!r} must be in [0, 1]")
+
+    @property
+    def titin_on(self) -> bool:
+        """True when the active titin element is on (its stiffness > 0)."""
+        return self.titin_k_active_N_per_m2_per_nm > 0
 
     def _validate_slack(self) -> None:
         """The slack section: tolerances >= 0, the bound fraction at most 1, the onset

@@ -33,6 +33,13 @@ def _thesis(p: HalfSarcomereParams, x: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return f, g
 
 
+def _thesis_cliff(p: HalfSarcomereParams, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # the thesis shapes, with a forcible-detachment cliff on the stretch side (docs/model.md)
+    f, g = _thesis(p, x)
+    g[x >= p.detach_cliff_x_nm] = p.detach_cliff_per_s
+    return f, g
+
+
 def _gaussian_quartic(p: HalfSarcomereParams, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     f = p.k1_per_s * p.dx_nm * np.exp(-p.k_cb_N_per_m * x**2 / (2e18 * p.kT_J))
     g = p.k2_per_s + p.k3_per_s_nm4 * (x + p.x_ps_nm) ** 4
@@ -43,6 +50,7 @@ RATE_FUNCTIONS: dict[str, Callable[[HalfSarcomereParams, np.ndarray],
                                    tuple[np.ndarray, np.ndarray]]] = {
     "thesis": _thesis,
     "gaussian_quartic": _gaussian_quartic,
+    "thesis_cliff": _thesis_cliff,
 }
 
 
