@@ -336,8 +336,20 @@ def load_core_from(rev_or_dir: str):
     return importlib.import_module("against_core.model")
 
 
+def extensions_on(mod):
+    """The thesis preset of a core module with every extension of docs/model.md on (the OFF
+    state with stretch-side parking, active titin; None where the module has none)."""
+    p = mod.preset("thesis")
+    if not hasattr(p, "off_state"):
+        return None
+    return p.replace(off_state=True, k_to_off_per_s=0.024, k_to_on_per_s=0.62,
+                     off_k_force=0.38, off_park_fraction=0.76, off_park_x_nm=1.0,
+                     titin_k_active_N_per_m2_per_nm=200.0, titin_tau_active_s=5.0)
+
+
 def bench_against(other, rounds: int) -> None:
-    """Print CPU microseconds per half-sarcomere-step, this tree against another."""
+    """Print CPU microseconds per half-sarcomere-step, this tree against another, and this
+    tree with every extension on (docs/model.md; the issue-24 goal: within 1.5x)."""
     import xbridge_ros.core.model as this
 
     T = 1000
@@ -355,19 +367,36 @@ def bench_against(other, rounds: int) -> None:
                                   L0 + 2.0 * np.sin(2.0 * np.pi * 5.0 * DT * k[:40])),
         "numpy step() release": ("step", "numpy", L_RELEASE,
                                  single_protocols(40)["fast release (slack)"][2]),
+        "numba batch run() 100 cells sinusoid": (
+            "batch", "numba", L0, single_protocols(500)["sinusoid 2 nm 5 Hz"][2]),
+        "numba batch run() 100 cells release": (
+            "batch", "numba", L_RELEASE, single_protocols(500)["fast release (slack)"][2]),
     }
     models = {}
-    for tag, mod in (("against", other), ("this", this)):
+    tags = [("against", other, None), ("this", this, None)]
+    ext = extensions_on(this)
+    tags.append(("this+ext", this, ext))
+    for tag, mod, params in tags:
         for name, (kind, be, L_set, cmd) in cases.items():
-            hs = mod.HalfSarcomere(backend=be)
-            st = settled(hs, L_set, 300)
-            hs.step(DT, 1.0, L_set)  # the first step with a dt builds its constants
+            p = params if params is not None else mod.preset("thesis")
+            if kind == "batch":
+                hs = mod.HalfSarcomereBatch(p, 100, initial_length_nm=L_set, backend=be)
+                hs.run(DT, np.ones(300), np.full(300, L_set))
+                st = hs.get_state()
+            else:
+                hs = mod.HalfSarcomere(p, backend=be)
+                st = settled(hs, L_set, 300)
+                hs.step(DT, 1.0, L_set)  # the first step with a dt builds its constants
             models[tag, name] = (kind, hs, st, [float(c) for c in cmd], cmd)
     times = {key: [] for key in models}
     for _ in range(rounds):
         for key, (kind, hs, st, cmd_l, cmd) in models.items():
             hs.set_state(st)
             t = time.process_time()
+            if kind == "batch":
+                hs.run(DT, np.ones(cmd.size), cmd)
+                times[key].append((time.process_time() - t) / (len(cmd_l) * 100) * 1e6)
+                continue
             if kind == "run":
                 hs.run(DT, np.ones(cmd.size), cmd)
             else:
@@ -377,11 +406,15 @@ def bench_against(other, rounds: int) -> None:
             times[key].append((time.process_time() - t) / len(cmd_l) * 1e6)
     print(f"\n## This tree against another: CPU us per step (median of {rounds} interleaved "
           f"rounds, load average {os.getloadavg()[0]:.2f})\n")
-    print("| case | other | this | this / other |\n|---|---|---|---|")
+    print("(batch rows: per half-sarcomere-step; 'this+ext': the thesis preset with the OFF "
+          "state, parking and active titin on, docs/model.md)\n")
+    print("| case | other | this | this / other | this+ext | this+ext / other |\n"
+          "|---|---|---|---|---|---|")
     for name in cases:
         a = statistics.median(times["against", name])
         b = statistics.median(times["this", name])
-        print(f"| {name} | {fmt(a)} | {fmt(b)} | {b / a:.3f} |")
+        e = statistics.median(times["this+ext", name])
+        print(f"| {name} | {fmt(a)} | {fmt(b)} | {b / a:.3f} | {fmt(e)} | {e / a:.3f} |")
 
 
 def main() -> None:
