@@ -554,11 +554,31 @@ def _off_step(c, foff, fb0, F0, src, kin, A):
     if b > 0.0:
         f_inf = c[P_KTOFF] * (1.0 - fb0) / b
         foff = f_inf + (foff - f_inf) * math.exp(-b * c[P_DT])
-    nb = src.size
-    acc = 0.0
-    for j in range(int(c[P_IPARK]), nb):
-        acc += src[j] - kin[j]
-    return foff + c[P_PHI] * (acc + A * c[P_FPARK])
+    if c[P_PHI] == 0.0:
+        return foff
+    return foff + c[P_PHI] * (_sum_diff_from(src, kin, int(c[P_IPARK])) + A * c[P_FPARK])
+
+
+@_inline
+def _sum_diff_from(a, b, lo):
+    """sum over j >= lo of a[j] - b[j], in eight partial sums (as _sum)."""
+    nb = a.size
+    m0 = nb - lo if nb > lo else 0
+    m = m0 - m0 % 8
+    r0 = r1 = r2 = r3 = r4 = r5 = r6 = r7 = 0.0
+    for j in range(lo, lo + m, 8):
+        r0 += a[j] - b[j]
+        r1 += a[j + 1] - b[j + 1]
+        r2 += a[j + 2] - b[j + 2]
+        r3 += a[j + 3] - b[j + 3]
+        r4 += a[j + 4] - b[j + 4]
+        r5 += a[j + 5] - b[j + 5]
+        r6 += a[j + 6] - b[j + 6]
+        r7 += a[j + 7] - b[j + 7]
+    acc = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for j in range(lo + m, lo + m0):
+        acc += a[j] - b[j]
+    return acc
 
 
 @_inline
@@ -577,14 +597,55 @@ def _off_cap(foff, fb):
 @_inline
 def _anchor(c, fa, L, tL):
     """The titin anchor after one step with the length held at L (exact)."""
+    return L + (tL - L) * _anchor_decay(c, fa)
+
+
+@_inline
+def _anchor_decay(c, fa):
+    """exp(-dt / tau), tau = tau_passive + f_act (tau_active - tau_passive)."""
     tau = c[P_TAUP] + fa * (c[P_TAUA] - c[P_TAUP])
-    return L + (tL - L) * math.exp(-c[P_DT] / tau)
+    return math.exp(-c[P_DT] / tau)
 
 
 @_jit
-def _cell_step(n, c, L, fb0, D0, fa, cmd, w1, w2, dst, foff, tk, tL):
-    """One step of one cell from distribution n at length L into dst: (L_new, status,
-    f_off after the kinetics, not yet capped (foff itself when the OFF state is off)).
+def _cell_step(n, c, L, fb0, D0, fa, cmd, w1, w2, dst):
+    """One step of one cell from distribution n at length L into dst: (L_new, status).
+
+    The two-state step (every extension off: _cell_step_ext is the step with them).
+    fb0 = _sum(n) and D0 = _dot(n, c), the sums the previous step output.
+    """
+    target = max(cmd, c[P_MINL])
+    ds = target - L
+    F0 = c[P_K] * D0 + _passive(c, L, 0.0, 0.0)
+    tol = c[P_FTOL]
+    if (F0 < -tol and (ds < 0 or c[P_SHORTONLY] == 0.0)) or (ds < 0 and (abs(F0) <= tol or
+                     F0 + ds * (c[P_K] * c[P_C] * fb0 + _passive_slope(c, L, 0.0, 0.0)) <= 0)):
+        # unless unloaded: nothing bound, no passive force up to max(L, target)
+        if not (fb0 < c[P_MINFB] and _passive(c, max(L, target), 0.0, 0.0) == 0.0):
+            L_new, st, _ = _slack_step(n, c, L, D0, fb0, F0, target, fa, w1, w2, dst, 0.0,
+                                       0.0, 0.0)
+            if st != NONE:
+                return L_new, st
+    fo = _overlap(c, target)
+    A = max(0.0, min(fa, fa * fo) - fb0)
+    if ds != 0:
+        _kinetics(n, c, A, w1)
+        _shift(w1, c[P_C] * ds / c[P_DX], dst)
+    else:
+        _kinetics(n, c, A, dst)
+    return target, OK
+
+
+@_inline
+def _plain(c):
+    """True when every extension of docs/model.md is off for this cell."""
+    return c[P_OFF] == 0.0 and c[P_TKA] == 0.0
+
+
+@_jit
+def _cell_step_ext(n, c, L, fb0, D0, fa, cmd, w1, w2, dst, foff, tk, tL):
+    """_cell_step with the extensions of docs/model.md: (L_new, status, f_off after the
+    kinetics, not yet capped (foff itself when the OFF state is off)).
 
     fb0 = _sum(n) and D0 = _dot(n, c), the sums the previous step output; foff the OFF
     fraction, tk = f_act k_titin and tL the titin anchor (tk = 0: titin off).
@@ -667,8 +728,13 @@ def _step_one(S, C, fa, cmd):
     dst = work[2 * nb:3 * nb]
     tk = fa * c[P_TKA]
     tL = s[S_LT]
-    L_new, st, foff = _cell_step(n, c, s[S_L], fb0, D0, fa, cmd, work[:nb], work[nb:2 * nb],
-                                 dst, s[S_OFF], tk, tL)
+    foff = s[S_OFF]
+    if _plain(c):
+        L_new, st = _cell_step(n, c, s[S_L], fb0, D0, fa, cmd, work[:nb], work[nb:2 * nb],
+                               dst)
+    else:
+        L_new, st, foff = _cell_step_ext(n, c, s[S_L], fb0, D0, fa, cmd, work[:nb],
+                                         work[nb:2 * nb], dst, foff, tk, tL)
     if st != OK:
         return st, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, fa, cmd, 0.0
     D = _dot(dst, c)
@@ -753,8 +819,13 @@ def step_cells(S, C, fa, cmd, S_out, out):
         dst = S_out[i, S_N:]
         tk = fa[i] * c[P_TKA]
         tL = s[S_LT]
-        L_new, st, foff = _cell_step(s[S_N:], c, s[S_L], fb0, D0, fa[i], cmd[i], work[:nb],
-                                     work[nb:2 * nb], dst, s[S_OFF], tk, tL)
+        foff = s[S_OFF]
+        if _plain(c):
+            L_new, st = _cell_step(s[S_N:], c, s[S_L], fb0, D0, fa[i], cmd[i], work[:nb],
+                                   work[nb:2 * nb], dst)
+        else:
+            L_new, st, foff = _cell_step_ext(s[S_N:], c, s[S_L], fb0, D0, fa[i], cmd[i],
+                                             work[:nb], work[nb:2 * nb], dst, foff, tk, tL)
         if st != OK:
             return i
         if c[P_TKA] > 0.0:
@@ -800,14 +871,26 @@ def run_cells(S, C, fa, cmd, out):
         tL = s[S_LT]
         off = c[P_OFF] != 0.0
         titin = c[P_TKA] > 0.0
-        for k in range(T):
+        fa_e = -1.0  # the activation whose titin decay e_t is (recomputed when it changes)
+        e_t = 0.0
+        if not (off or titin):  # the two-state step, nothing else per step
+            for k in range(T):
+                L, st = _cell_step(cur, c, L, fb, D, fa[k, i], cmd[k, i], w1, w2, nxt)
+                if st != OK:
+                    return T * i + k
+                fb, D = _outputs(nxt, c, L, cmd[k, i], out[k, i], 0.0, 0.0)
+                cur, nxt = nxt, cur
+        for k in range(T if (off or titin) else 0):
             tk = fa[k, i] * c[P_TKA]
-            L, st, foff = _cell_step(cur, c, L, fb, D, fa[k, i], cmd[k, i], w1, w2, nxt, foff,
-                                     tk, tL)
+            L, st, foff = _cell_step_ext(cur, c, L, fb, D, fa[k, i], cmd[k, i], w1, w2, nxt,
+                                         foff, tk, tL)
             if st != OK:
                 return T * i + k
             if titin:
-                tL = _anchor(c, fa[k, i], L, tL)
+                if fa[k, i] != fa_e:
+                    fa_e = fa[k, i]
+                    e_t = _anchor_decay(c, fa_e)
+                tL = L + (tL - L) * e_t
             fb, D = _outputs(nxt, c, L, cmd[k, i], out[k, i], tk, tL)
             if off:
                 foff = _off_cap(foff, fb)

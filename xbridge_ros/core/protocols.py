@@ -678,7 +678,8 @@ def _params(overrides: Mapping[str, Any] | None, env: Mapping[str, float],
             src: str) -> HalfSarcomereParams:
     data: dict[str, Any] = {}
     for key, value in (overrides or {}).items():
-        if key in ("preset", "rate_set", "passive_mode", "description"):
+        if key in ("preset", "rate_set", "passive_mode", "description") or \
+                isinstance(value, bool):  # a switch (off_state, ...): the params check it
             data[key] = value
         else:
             data[key] = evaluate_expression(value, env, f"{src}: params.{key}")

@@ -33,23 +33,69 @@ def steady_ramp_seconds(params: HalfSarcomereParams) -> float:
     return float(np.clip(8.0 / float(np.min(g)), 0.05, 5.0))
 
 
+def steady_ramp_nm(params: HalfSarcomereParams, passes: float = 1.0,
+                   floor_nm: float = 100.0) -> float:
+    """Ramp length (nm of half-sarcomere) that carries a bound head across the whole strain
+    grid ``passes`` times: passes (x_max - x_min) / compliance_factor, at least floor_nm.
+
+    A ramp shorter than that leaves heads on the grid that attached before it began, so
+    its force is a transient (with compliance_factor 0.1 a 100 nm ramp moves the strain by
+    10 nm of a 40 nm grid; issue 24); with the ramp time also at most
+    :func:`steady_ramp_seconds`, every head is either carried off or has detached."""
+    return max(floor_nm, passes * (params.x_max_nm - params.x_min_nm) / params.compliance_factor)
+
+
+def settle_seconds(params: HalfSarcomereParams, base_s: float = 0.1) -> float:
+    """Isometric settling time before a steady readout: base_s, or with the myosin OFF state
+    on (docs/model.md), five time constants of its slowest exchange, 5 / (k_to_off +
+    k_to_on), at most 30 s."""
+    if not params.off_state:
+        return base_s
+    b = params.k_to_off_per_s + params.k_to_on_per_s
+    return float(base_s if b <= 0 else max(base_s, min(30.0, 5.0 / b)))
+
+
 def steady_force_velocity(params: HalfSarcomereParams, velocities_L0_per_s: Any,
                           dt_s: float | None = None, f_act: float = 1.0,
-                          ramp_nm: float = 100.0, max_ramp_s: float | None = None,
+                          ramp_nm: float | None = None, max_ramp_s: float | None = None,
                           settle_s: float | None = None,
                           backend: str = "auto") -> dict[str, np.ndarray]:
     """Steady-state force (bridges + passive) over isometric force, by long ramps.
 
     Each velocity (L0/s, + = shortening) is a cell of one batch: isometric at ``f_act``,
     then a ramp at that velocity whose command reaches L0 on the last step; the ramp
-    lasts ``ramp_nm`` / v, at most ``max_ramp_s`` (default :func:`steady_ramp_seconds`)
-    and at least 10 ms. ``dt_s`` defaults to ``params.recommended_dt_s`` or 1 ms.
+    lasts ``ramp_nm`` / v (default :func:`steady_ramp_nm`: one pass of the strain grid),
+    at most ``max_ramp_s`` (default :func:`steady_ramp_seconds`) and at least 10 ms.
+    ``settle_s`` defaults to max(0.1, min(1, max_ramp)), or :func:`settle_seconds` with the
+    OFF state on (its pool is then settled; during a ramp of < 1 s it barely moves, so the
+    curve is the fast cycling's at the isometric OFF fraction, what a lab release reads).
+    ``dt_s`` defaults to ``params.recommended_dt_s`` or 1 ms. With the default ramp,
+    lengthening points (v < 0) start no shorter than halfway from ``min_length_nm`` to L0
+    (a ramp of one grid pass would start below the thick filament length; lengthening
+    heads detach at high strain long before they cross the grid).
     Returns ``velocity_L0_per_s``, ``force_over_isometric``, ``force_iso_N_per_m2``.
     """
     v = np.asarray(velocities_L0_per_s, dtype=float)
     dt = dt_s or params.recommended_dt_s or 1e-3
     max_ramp = max_ramp_s or steady_ramp_seconds(params)
+    if ramp_nm is None:
+        ramp_nm = steady_ramp_nm(params)
+        short_ramp = min(ramp_nm, 0.5 * (params.optimal_length_nm - params.min_length_nm))
+        if np.any(v < 0) and short_ramp < ramp_nm:
+            neg = v < 0
+            out = np.empty(v.size)
+            a = steady_force_velocity(params, v[~neg], dt, f_act, ramp_nm, max_ramp, settle_s,
+                                      backend) if np.any(~neg) else None
+            b = steady_force_velocity(params, v[neg], dt, f_act, short_ramp, max_ramp,
+                                      settle_s, backend)
+            if a is not None:
+                out[~neg] = a["force_over_isometric"]
+            out[neg] = b["force_over_isometric"]
+            return {"velocity_L0_per_s": v, "force_over_isometric": out,
+                    "force_iso_N_per_m2": b["force_iso_N_per_m2"]}
     settle = settle_s if settle_s is not None else max(0.1, min(1.0, max_ramp))
+    if settle_s is None and params.off_state:
+        settle = max(settle, settle_seconds(params))
     t = ForceVelocityTarget(name="fv", kind="force_velocity", weight=1.0, x=v,
                             data=np.zeros(v.size), scale=1.0, f_act=f_act, settle_s=settle,
                             ramp_nm=ramp_nm, max_ramp_s=max_ramp, min_ramp_s=0.01)
@@ -63,6 +109,21 @@ def steady_force_velocity(params: HalfSarcomereParams, velocities_L0_per_s: Any,
         force = out["force"][-1]
     return {"velocity_L0_per_s": v, "force_over_isometric": force[:-1] / force[-1],
             "force_iso_N_per_m2": float(force[-1])}
+
+
+def steady_state_check(params: HalfSarcomereParams, velocities_L0_per_s: Any,
+                       dt_s: float | None = None, ramp_nm: float | None = None,
+                       factor: float = 1.5) -> dict[str, Any]:
+    """Is the force-velocity readout steady? The same points by ramps ``factor`` times as
+    long (in length and time limit): ``max_abs_difference`` (fractions of isometric force)
+    is how much a longer ramp still changes the readout (0 for a true steady state)."""
+    ramp = ramp_nm if ramp_nm is not None else steady_ramp_nm(params)
+    a = steady_force_velocity(params, velocities_L0_per_s, dt_s, ramp_nm=ramp)
+    b = steady_force_velocity(params, velocities_L0_per_s, dt_s, ramp_nm=factor * ramp,
+                              max_ramp_s=factor * steady_ramp_seconds(params))
+    d = np.abs(a["force_over_isometric"] - b["force_over_isometric"])
+    return {"velocity_L0_per_s": np.asarray(velocities_L0_per_s, float).tolist(),
+            "ramp_nm": ramp, "factor": factor, "max_abs_difference": float(np.max(d))}
 
 
 #: A steady force below this fraction of isometric counts as zero (slack, rounding).
@@ -226,6 +287,126 @@ def dt_convergence(params_map: dict[str, Any], names: tuple[str, ...], dt_s: flo
                      "traces_max_abs_difference_N_per_m2": float(np.max(np.abs(a - b))),
                      "traces_relative": float(np.max(np.abs(a - b))) / scale}
     return out
+
+
+# ------------------------------------------------- the history goals of issue 24
+#: Rest times (s) of the history experiment for a preset with the OFF state (slow memory).
+OFF_REST_S = [0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 3.0, 5.0]
+#: The goals of issue 24 for a fast, history-dependent preset: name -> (low, high).
+HISTORY_GOALS = {
+    "steady_vmax_L0_per_s": (9.0, 11.0),
+    "fv_rms_error_shortening": (0.0, 0.05),
+    "lengthening_force_at_minus_1_L0_per_s": (1.3, math.inf),
+    "elastic_limit_fraction_L0": (0.003, 0.01),
+    "first_stretch_excess_fraction_F0": (0.03, math.inf),
+    "second_stretch_loss_fraction": (0.5, 1.0),
+    "recovery_time_constant_s": (0.5, 2.0),
+    "force_enhancement_fraction_F0": (0.05, math.inf),
+    "force_depression_fraction_F0": (-math.inf, -0.03),
+    "fv_fine_dt_max_abs_difference": (0.0, 0.02),
+}
+
+
+def _run_chunks(batch: HalfSarcomereBatch, dt: float, fa: np.ndarray, cmd: np.ndarray,
+                key: str = "force") -> np.ndarray:
+    """batch.run in chunks of 4000 steps; the ``key`` output of every step (T, N)."""
+    parts = []
+    for k in range(0, fa.shape[0], 4000):
+        parts.append(batch.run(dt, fa[k:k + 4000], cmd[k:k + 4000])[key])
+    return np.concatenate(parts)
+
+
+def first_stretch(params: HalfSarcomereParams, dt_s: float, speed_nm_per_s: float = 118.2,
+                  stretch_s: float = 0.6, start_nm: float = 1130.0,
+                  settle_s: float | None = None) -> dict[str, Any]:
+    """The first stretch of the history experiment, alone: the short-range-stiffness peak,
+    its excess over the lowest force after it, and the elastic limit (the stretch at the
+    peak, as a fraction of L0)."""
+    settle = settle_s if settle_s is not None else settle_seconds(params, 1.0)
+    n0, n1 = int(round(settle / dt_s)), int(round(stretch_s / dt_s))
+    cmd = np.concatenate([np.full(n0, start_nm),
+                          start_nm + speed_nm_per_s * dt_s * np.arange(1, n1 + 1)])
+    b = HalfSarcomereBatch(params, 1, initial_length_nm=start_nm)
+    F = _run_chunks(b, dt_s, np.ones((cmd.size, 1)), cmd[:, None], "force_active")[:, 0]
+    F_iso, Fs = float(F[n0 - 1]), F[n0:]
+    half = max(1, Fs.size // 2)
+    k = int(np.argmax(Fs[:half]))
+    return {"isometric_N_per_m2": F_iso, "peak_N_per_m2": float(Fs[k]),
+            "excess_N_per_m2": float(max(0.0, Fs[k] - Fs[k:].min())),
+            "elastic_limit_fraction_L0": (k + 1) * dt_s * speed_nm_per_s
+            / params.optimal_length_nm}
+
+
+def enhancement_depression(params: HalfSarcomereParams, dt_s: float,
+                           stretch_fraction: float = 0.1, speed_L0_per_s: float = 0.5,
+                           hold_s: float = 1.0, settle_s: float | None = None
+                           ) -> dict[str, Any]:
+    """Force enhancement after a stretch and depression after a shortening, ``hold_s``
+    after the end of the ramp: from 0.95 to 1.05 L0 (stretch_fraction 0.1) and back, each
+    against an isometric cell at the end length activated as long; in fractions of the
+    isometric force at L0 (a fifth cell)."""
+    L0 = params.optimal_length_nm
+    lo, hi = L0 * (1 - stretch_fraction / 2), L0 * (1 + stretch_fraction / 2)
+    settle = settle_s if settle_s is not None else settle_seconds(params, 0.5)
+    n0 = int(round(settle / dt_s))
+    n1 = max(1, int(round(stretch_fraction / speed_L0_per_s / dt_s)))
+    n2 = int(round(hold_s / dt_s))
+    ramp = np.linspace(0.0, 1.0, n1 + 1)[1:]
+    up = np.concatenate([np.full(n0, lo), lo + (hi - lo) * ramp, np.full(n2, hi)])
+    down = np.concatenate([np.full(n0, hi), hi - (hi - lo) * ramp, np.full(n2, lo)])
+    T = up.size
+    cmd = np.stack([up, np.full(T, hi), down, np.full(T, lo), np.full(T, L0)], 1)
+    b = HalfSarcomereBatch(params, 5, initial_length_nm=cmd[0])
+    F = _run_chunks(b, dt_s, np.ones((T, 5)), cmd)[-1]
+    return {"force_enhancement_fraction_F0": float((F[0] - F[1]) / F[4]),
+            "force_depression_fraction_F0": float((F[2] - F[3]) / F[4]),
+            "stretched_N_per_m2": float(F[0]), "isometric_long_N_per_m2": float(F[1]),
+            "shortened_N_per_m2": float(F[2]), "isometric_short_N_per_m2": float(F[3]),
+            "isometric_L0_N_per_m2": float(F[4]), "hold_s": hold_s,
+            "off_fraction_end": b.off_fraction.tolist()}
+
+
+def history_goals(params: HalfSarcomereParams, dt_s: float | None = None,
+                  fine_dt_s: float | None = 1e-5, rest_s: list[float] | None = None
+                  ) -> dict[str, Any]:
+    """Every figure of the goals of issue 24 (:data:`HISTORY_GOALS`) for a parameter set,
+    each with its goal and whether it is met: steady force-velocity (Vmax, rms against
+    DeGroote-Fregly over 0..10 L0/s, lengthening at -1 L0/s, convergence against
+    ``fine_dt_s``), the first stretch (excess, elastic limit), the history experiment
+    (loss on the second stretch, recovery time constant) and force enhancement /
+    depression one second after a 10 % stretch / shortening."""
+    dt = dt_s or params.recommended_dt_s or 1e-3
+    fv = hill_error(params, 10.0, n=21, dt_s=dt)
+    lengthening = steady_force_velocity(params, [-0.5, -1.0], dt)["force_over_isometric"]
+    fs = first_stretch(params, dt)
+    rests = rest_s or OFF_REST_S
+    pmap = params.to_dict()
+    pmap.pop("description", None)
+    h = history_figures(pmap, dt, rests, pre_hold_s=settle_seconds(params, 1.0))
+    fe = enhancement_depression(params, dt)
+    ex1 = h["first_stretch_peak_excess_N_per_m2"]
+    vals: dict[str, float] = {
+        "steady_vmax_L0_per_s": steady_state_vmax_L0_per_s(params, dt),
+        "fv_rms_error_shortening": fv["rms_error"],
+        "lengthening_force_at_minus_1_L0_per_s": float(lengthening[1]),
+        "elastic_limit_fraction_L0": fs["elastic_limit_fraction_L0"],
+        "first_stretch_excess_fraction_F0": fs["excess_N_per_m2"] / fs["isometric_N_per_m2"],
+        "second_stretch_loss_fraction": (
+            1.0 - h["second_stretch_peak_excess_N_per_m2"] / ex1) if ex1 > 0 else 0.0,
+        "recovery_time_constant_s": h["recovery_time_constant_s"],
+        "force_enhancement_fraction_F0": fe["force_enhancement_fraction_F0"],
+        "force_depression_fraction_F0": fe["force_depression_fraction_F0"],
+    }
+    if fine_dt_s:
+        fine = hill_error(params, 10.0, n=21, dt_s=fine_dt_s)
+        vals["fv_fine_dt_max_abs_difference"] = float(np.max(np.abs(np.subtract(
+            fv["model_force_over_isometric"], fine["model_force_over_isometric"]))))
+    goals = {k: {"value": v, "goal": list(HISTORY_GOALS[k]),
+                 "met": bool(HISTORY_GOALS[k][0] <= v <= HISTORY_GOALS[k][1])}
+             for k, v in vals.items()}
+    return {"dt_s": dt, "goals": goals, "all_met": all(g["met"] for g in goals.values()),
+            "force_velocity": fv, "lengthening_force_over_isometric": lengthening.tolist(),
+            "first_stretch": fs, "history": h, "enhancement_depression": fe}
 
 
 # ------------------------------------------------------------------ a preset's figures

@@ -23,8 +23,10 @@ Kinds (YAML ``kind:``; lengths nm, time s, stress N m^-2, velocity L0/s, + = sho
     ``f_act``, then shortening (or lengthening) at constant velocity v so that the command
     reaches ``read_length_nm`` (default L0) on the last step, after a ramp of
     ``ramp_nm`` (default 100 nm) or ``max_ramp_s`` (default 0.1 s), whichever is shorter
-    in time, and at least ``min_ramp_s`` (default 0.01 s): long enough that the bound
-    distribution has reached its steady state (check with
+    in time, and at least ``min_ramp_s`` (default 0.01 s); ``ramp_grid_passes`` > 0 (the
+    refitted presets use 1) lengthens ``ramp_nm`` to that many passes of a bound head
+    across the strain grid, passes (x_max - x_min) / compliance_factor of the spec's base:
+    long enough that the bound distribution has reached its steady state (check with
     :func:`xbridge_ros.fitting.curves.steady_state_check`), not a transient read 25 ms
     into a 50 ms ramp. The value is the force of the last step over the isometric force of
     a reference cell held at ``read_length_nm``. A half-sarcomere ramped faster than it
@@ -161,11 +163,22 @@ class ForceVelocityTarget(Target):
     max_ramp_s: float = 0.1
     min_ramp_s: float = 0.01
     read_length_nm: float = 0.0
+    ramp_grid_passes: float = 0.0
+
+    def ramp_length_nm(self, base: HalfSarcomereParams) -> float:
+        """``ramp_nm``, or with ``ramp_grid_passes`` > 0 at least that many passes of a
+        bound head across the strain grid, passes (x_max - x_min) / compliance_factor of
+        the spec's base (issue 24: a 100 nm ramp at compliance 0.1 is a transient)."""
+        if self.ramp_grid_passes <= 0:
+            return self.ramp_nm
+        grid = (base.x_max_nm - base.x_min_nm) / base.compliance_factor
+        return max(self.ramp_nm, self.ramp_grid_passes * grid)
 
     def ramp_durations_s(self, base: HalfSarcomereParams) -> np.ndarray:
         v = np.abs(self.x) * base.optimal_length_nm
+        ramp_nm = self.ramp_length_nm(base)
         with np.errstate(divide="ignore"):
-            t = np.where(v > 0, self.ramp_nm / np.where(v > 0, v, 1.0), self.max_ramp_s)
+            t = np.where(v > 0, ramp_nm / np.where(v > 0, v, 1.0), self.max_ramp_s)
         return np.clip(t, self.min_ramp_s, self.max_ramp_s)
 
     def protocol(self, dt_s: float, base: HalfSarcomereParams) -> Protocol:
@@ -297,7 +310,7 @@ def _parse_curve(where: str, kind: str, name: str, weight: float, d: dict) -> Ta
     extra = ("source", "points", "f_act", "settle_s") + (
         ("lengths_nm", "normalize", "sigma_max_N_per_m2", "L0_nm") if fl else
         ("velocities_L0_per_s", "v_max_L0_per_s", "ramp_nm", "max_ramp_s", "min_ramp_s",
-         "read_length_nm", "L0_nm"))
+         "read_length_nm", "L0_nm", "ramp_grid_passes"))
     _allowed(where, d, extra)
     source = d.get("source")
     if (source is None) == ("points" not in d):
@@ -358,7 +371,10 @@ def _parse_curve(where: str, kind: str, name: str, weight: float, d: dict) -> Ta
         ramp_nm=number(f"{where}.ramp_nm", d.get("ramp_nm", 100.0), positive=True),
         max_ramp_s=number(f"{where}.max_ramp_s", d.get("max_ramp_s", 0.1), positive=True),
         min_ramp_s=number(f"{where}.min_ramp_s", d.get("min_ramp_s", 0.01), positive=True),
-        read_length_nm=number(f"{where}.read_length_nm", d.get("read_length_nm", 0.0)))
+        read_length_nm=number(f"{where}.read_length_nm", d.get("read_length_nm", 0.0)),
+        ramp_grid_passes=number(f"{where}.ramp_grid_passes", d.get("ramp_grid_passes", 0.0)))
+    if t.ramp_grid_passes < 0:
+        raise FitError(f"{where}.ramp_grid_passes: {t.ramp_grid_passes!r} must be >= 0")
     if t.min_ramp_s > t.max_ramp_s:
         raise FitError(f"{where}: min_ramp_s must not exceed max_ramp_s")
     return t
