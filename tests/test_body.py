@@ -49,8 +49,9 @@ def test_shipped_files_are_found_and_consistent() -> None:
     assert h.mtu_rest_length_m == pytest.approx(MUSCLE.rest_mtu_length_m, rel=1e-12)
     assert h.timestep_s == 1e-3
     # the fitted preset of issue 15, at its recommended step, ~412 N isometric
-    assert MUSCLE.hs_params == preset("skeletal_fast")
-    assert MUSCLE.dt_s == preset("skeletal_fast").recommended_dt_s == 1e-4
+    # (named skeletal_fast_2state since issue 24 refitted skeletal_fast)
+    assert MUSCLE.hs_params == preset("skeletal_fast_2state")
+    assert MUSCLE.dt_s == preset("skeletal_fast_2state").recommended_dt_s == 1e-4
     assert MUSCLE.cross_section_area_m2 * isometric_stress_N_per_m2(
         MUSCLE.hs_params, MUSCLE.dt_s) == pytest.approx(412.0, rel=0.01)
 

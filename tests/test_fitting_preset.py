@@ -80,14 +80,18 @@ def test_documented_convergence_and_history(documented) -> None:
 
 def test_fit_command_of_the_docs_parses_and_spec_loads() -> None:
     doc = (ROOT / "docs" / "fitting.md").read_text()
+    # the two-state set of issue 15 (skeletal_fast until issue 24 refitted that name)
     line = next(x.strip() for x in doc.splitlines()
-                if x.strip().startswith("nice -n 5 xbridge fit config/fits/skeletal_fast"))
+                if x.strip().startswith("nice -n 5 xbridge fit config/fits/skeletal_fast_2state"))
     args = build_parser().parse_args(line.split()[4:])
     assert args.command == "fit" and args.local_cluster == 2
     spec = load_spec(ROOT / args.spec)
-    assert spec.dt_s == preset("skeletal_fast").recommended_dt_s
+    assert spec.dt_s == preset("skeletal_fast_2state").recommended_dt_s
     assert spec.dt_check is not None and spec.dt_check.dt_s == 1e-5
-    fitted = HalfSarcomereParams.from_yaml(ROOT / "config" / "fits" / "skeletal_fast_params.yaml")
+    fitted = HalfSarcomereParams.from_yaml(
+        ROOT / "config" / "fits" / "skeletal_fast_2state_params.yaml")
+    assert fitted.to_dict() | {"description": ""} == \
+        preset("skeletal_fast_2state").to_dict() | {"description": ""}
     for p in spec.parameters:
         assert p.lower <= getattr(fitted, p.name) <= p.upper
 

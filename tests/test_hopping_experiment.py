@@ -74,7 +74,7 @@ def test_experiment_is_registered_and_writes_its_files(tmp_path: Path) -> None:
         assert st["n_hops"] == 0 and st["mean_height_m"] is None  # 0.5 s: before a hop
         assert data["muscles"][m]["real_time_factor"] > 0
         assert data["muscles"][m]["perturbation"]["drop_time_s"] >= 0.3
-    assert data["hopper_muscle"]["description"] == preset("skeletal_fast").description
+    assert data["hopper_muscle"]["description"] == preset("skeletal_fast_2state").description
     # single landings at the same activation: the landing stretches the muscle and its
     # force rises in both muscles
     ld = {m: data["muscles"][m]["landings"] for m in ("crossbridge", "hill")}

@@ -8,7 +8,9 @@
 # activation 1; the fastest 20 ms shortening ramp that keeps 1 % of that force is about
 # 8.1 L0/s. The area below keeps the hopper's isometric force at ~412 N.
 params:
-  preset: skeletal_fast
+  # the two-state set (issue 15), renamed skeletal_fast_2state when issue 24 refitted
+  # skeletal_fast with the OFF state and titin; the hopper on the new set is not redone yet
+  preset: skeletal_fast_2state
 muscle:
   dt_s: 0.0001                         # model step, s (substeps of one loop step)
   n_half_sarcomeres_in_series: 100000.0  # fibre length at L0 = 1e5 x 1160 nm = 0.116 m

@@ -21,7 +21,8 @@ negative bridge force), ``fiber_length_m`` and ``ia_rate_spikes_per_s`` (spikes/
   differs.
 
 The muscle's parameters are defined in ONE place, ``config/models/hopper_muscle.yaml``
-(:func:`load_hopper_muscle`): the fitted ``skeletal_fast`` preset at its recommended step
+(:func:`load_hopper_muscle`): the fitted two-state ``skeletal_fast_2state`` preset (issue 15's
+``skeletal_fast``) at its recommended step
 of 0.1 ms (see that file and docs/hopping.md).
 """
 

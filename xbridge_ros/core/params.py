@@ -351,9 +351,11 @@ _PRESETS: dict[str, HalfSarcomereParams] = {
         rate_set="gaussian_quartic",
         description="MyoSim-style rates: Gaussian attachment, quartic detachment "
                     "(illustrative constants, not fitted)"),
-    # produced by `xbridge fit config/fits/skeletal_fast.yaml` (docs/fitting.md); the same
-    # values as config/fits/skeletal_fast_params.yaml (a test checks they agree)
-    "skeletal_fast": HalfSarcomereParams(
+    # issue 15's skeletal_fast (renamed in issue 24, values unchanged, so that recordings,
+    # figures and the hopper made with it replay): produced by `xbridge fit
+    # config/fits/skeletal_fast_2state.yaml` (docs/fitting.md); the same values as
+    # config/fits/skeletal_fast_2state_params.yaml (a test checks they agree)
+    "skeletal_fast_2state": HalfSarcomereParams(
         max_rate_per_s=20000.0,
         attach_rate_per_s=106.1415985968332,
         attach_width_factor=33.03192581142947,
@@ -373,6 +375,56 @@ _PRESETS: dict[str, HalfSarcomereParams] = {
                     "DeGroote-Fregly 2016 force-length and steady-state force-velocity "
                     "curves (Vmax 10 L0/s); run at dt = 1e-4 s; docs/fitting.md"),
 }
+# issue 24 (docs/fitting.md, docs/model.md): skeletal_fast_2state time-scaled to a steady
+# Vmax of 10 L0/s, with the myosin OFF state and active titin tuned to the history goals by
+# `python -m xbridge_ros.fitting.curves config/fits/skeletal_fast_history.yaml --tune`;
+# the same values as config/fits/skeletal_fast_params.yaml (a test checks they agree)
+_PRESETS["skeletal_fast"] = _PRESETS["skeletal_fast_2state"].replace(
+        attach_rate_per_s=77.98794901,
+        detach_base_per_s=41.85681603,
+        detach_offset_per_s=97.59147865,
+        detach_neg_coeff_per_s_nm3=0.01184997392,
+        detach_pos_coeff_per_s_nm3=2.449667209,
+        max_rate_per_s=14695.07715,
+        off_state=True,
+        k_to_off_per_s=0.024,
+        k_to_on_per_s=0.34478054140535747,
+        off_k_force=0.6256367090530619,
+        off_park_fraction=0.39945083784694246,
+        off_park_x_nm=0.787761216967928,
+        initial_off_fraction=0.06507935562039212,
+        titin_k_active_N_per_m2_per_nm=957.6554523097656,
+        titin_tau_active_s=10.0,
+        description="issue 24: skeletal_fast_2state time-scaled to steady Vmax 10 L0/s, with "
+                    "the myosin OFF state (stretch-side parking) and active titin tuned to the "
+                    "history goals (config/fits/skeletal_fast_history.yaml); run at dt = 1e-4 "
+                    "s; docs/fitting.md")
+# issue 24: the cat soleus of the published experiments (BENCHMARKS.md), fitted by
+# `xbridge fit config/fits/cat_soleus.yaml` on their fit split only; the same values as
+# config/fits/cat_soleus_params.yaml (a test checks they agree)
+_PRESETS["cat_soleus"] = _PRESETS["skeletal_fast_2state"].replace(
+        compliance_factor=0.4230223591887351,
+        max_rate_per_s=6833.21,
+        attach_rate_per_s=18.391842532706992,
+        detach_base_per_s=126.01437053607903,
+        detach_offset_per_s=63.34933692618904,
+        detach_neg_coeff_per_s_nm3=1.1630798425470132,
+        detach_pos_coeff_per_s_nm3=1.1391,
+        off_state=True,
+        k_to_off_per_s=0.024,
+        k_to_on_per_s=0.39,
+        off_k_force=0.5,
+        off_park_fraction=0.3445780728199153,
+        off_park_x_nm=0.75,
+        initial_off_fraction=0.058,
+        titin_k_active_N_per_m2_per_nm=122.38737181512053,
+        titin_tau_active_s=10.0,
+        recommended_dt_s=0.0002,
+        description="issue 24: the cat soleus of Kirsch 1994 / Herzog & Leonard 2002, fitted "
+                    "by xbridge fit config/fits/cat_soleus.yaml (seed 24) on the fit split of "
+                    "BENCHMARKS.md (Kirsch 0.8 mm / 35 Hz, Herzog & Leonard 9 mm/s, "
+                    "DeGroote-Fregly force-velocity with Vmax 4.65 L0/s); run at dt = 2e-4 s; "
+                    "docs/fitting.md")
 
 
 def preset_names() -> tuple[str, ...]:
@@ -382,8 +434,10 @@ def preset_names() -> tuple[str, ...]:
 
 def preset(name: str) -> HalfSarcomereParams:
     """A named parameter set: ``thesis`` (default), ``thesis_passive``, ``gaussian_quartic``,
-    ``skeletal_fast`` (fitted to the DeGroote-Fregly curves, Vmax 10 L0/s; run it at its
-    ``recommended_dt_s`` = 0.1 ms; see docs/fitting.md)."""
+    ``skeletal_fast`` (issue 24: steady Vmax 10 L0/s with the myosin OFF state and active
+    titin; run it at its ``recommended_dt_s`` = 0.1 ms), ``skeletal_fast_2state`` (issue
+    15's two-state skeletal_fast, unchanged), ``cat_soleus`` (fitted to the fit split of
+    the published cat soleus experiments; 0.2 ms); see docs/fitting.md."""
     try:
         return _PRESETS[name]
     except KeyError:

@@ -292,16 +292,20 @@ def dt_convergence(params_map: dict[str, Any], names: tuple[str, ...], dt_s: flo
 # ------------------------------------------------- the history goals of issue 24
 #: Rest times (s) of the history experiment for a preset with the OFF state (slow memory).
 OFF_REST_S = [0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 3.0, 5.0]
-#: The goals of issue 24 for a fast, history-dependent preset: name -> (low, high).
+#: The goals of issue 24 for a fast, history-dependent preset: name -> (low, high). The
+#: upper bounds on lengthening force and force enhancement are not the issue's: they keep
+#: a fit near real muscle (lengthening force 1.5-1.9 F0, Katz 1939, Lombardi & Piazzesi
+#: 1990; residual enhancement of 5-30 % F0 after stretches of about 10 %, Herzog 2006)
+#: instead of buying the other goals with an outsized titin spring.
 HISTORY_GOALS = {
     "steady_vmax_L0_per_s": (9.0, 11.0),
     "fv_rms_error_shortening": (0.0, 0.05),
-    "lengthening_force_at_minus_1_L0_per_s": (1.3, math.inf),
+    "lengthening_force_at_minus_1_L0_per_s": (1.3, 2.0),
     "elastic_limit_fraction_L0": (0.003, 0.01),
     "first_stretch_excess_fraction_F0": (0.03, math.inf),
     "second_stretch_loss_fraction": (0.5, 1.0),
     "recovery_time_constant_s": (0.5, 2.0),
-    "force_enhancement_fraction_F0": (0.05, math.inf),
+    "force_enhancement_fraction_F0": (0.05, 0.3),
     "force_depression_fraction_F0": (-math.inf, -0.03),
     "fv_fine_dt_max_abs_difference": (0.0, 0.02),
 }
@@ -367,16 +371,18 @@ def enhancement_depression(params: HalfSarcomereParams, dt_s: float,
 
 
 def history_goals(params: HalfSarcomereParams, dt_s: float | None = None,
-                  fine_dt_s: float | None = 1e-5, rest_s: list[float] | None = None
-                  ) -> dict[str, Any]:
+                  fine_dt_s: float | None = 1e-5, rest_s: list[float] | None = None,
+                  v_max_L0_per_s: float = 10.0) -> dict[str, Any]:
     """Every figure of the goals of issue 24 (:data:`HISTORY_GOALS`) for a parameter set,
     each with its goal and whether it is met: steady force-velocity (Vmax, rms against
     DeGroote-Fregly over 0..10 L0/s, lengthening at -1 L0/s, convergence against
     ``fine_dt_s``), the first stretch (excess, elastic limit), the history experiment
     (loss on the second stretch, recovery time constant) and force enhancement /
-    depression one second after a 10 % stretch / shortening."""
+    depression one second after a 10 % stretch / shortening. ``v_max_L0_per_s``: the
+    Vmax of the DeGroote-Fregly curve (and of the Vmax goal, +-10 %); 10 for the goals of
+    issue 24, 4.65 for the cat soleus."""
     dt = dt_s or params.recommended_dt_s or 1e-3
-    fv = hill_error(params, 10.0, n=21, dt_s=dt)
+    fv = hill_error(params, v_max_L0_per_s, n=21, dt_s=dt)
     lengthening = steady_force_velocity(params, [-0.5, -1.0], dt)["force_over_isometric"]
     fs = first_stretch(params, dt)
     rests = rest_s or OFF_REST_S
@@ -398,15 +404,91 @@ def history_goals(params: HalfSarcomereParams, dt_s: float | None = None,
         "force_depression_fraction_F0": fe["force_depression_fraction_F0"],
     }
     if fine_dt_s:
-        fine = hill_error(params, 10.0, n=21, dt_s=fine_dt_s)
+        fine = hill_error(params, v_max_L0_per_s, n=21, dt_s=fine_dt_s)
         vals["fv_fine_dt_max_abs_difference"] = float(np.max(np.abs(np.subtract(
             fv["model_force_over_isometric"], fine["model_force_over_isometric"]))))
-    goals = {k: {"value": v, "goal": list(HISTORY_GOALS[k]),
-                 "met": bool(HISTORY_GOALS[k][0] <= v <= HISTORY_GOALS[k][1])}
+    bands = dict(HISTORY_GOALS)
+    bands["steady_vmax_L0_per_s"] = (0.9 * v_max_L0_per_s, 1.1 * v_max_L0_per_s)
+    goals = {k: {"value": v, "goal": list(bands[k]),
+                 "met": bool(bands[k][0] <= v <= bands[k][1])}
              for k, v in vals.items()}
-    return {"dt_s": dt, "goals": goals, "all_met": all(g["met"] for g in goals.values()),
+    return {"dt_s": dt, "v_max_L0_per_s": v_max_L0_per_s, "goals": goals,
+            "all_met": all(g["met"] for g in goals.values()),
             "force_velocity": fv, "lengthening_force_over_isometric": lengthening.tolist(),
             "first_stretch": fs, "history": h, "enhancement_depression": fe}
+
+
+#: The unit of each goal's miss in :func:`history_loss` (a miss of one unit costs 1).
+GOAL_SCALES = {
+    "steady_vmax_L0_per_s": 0.5, "fv_rms_error_shortening": 0.01,
+    "lengthening_force_at_minus_1_L0_per_s": 0.1, "elastic_limit_fraction_L0": 0.001,
+    "first_stretch_excess_fraction_F0": 0.01, "second_stretch_loss_fraction": 0.1,
+    "recovery_time_constant_s": 0.2, "force_enhancement_fraction_F0": 0.01,
+    "force_depression_fraction_F0": 0.01, "fv_fine_dt_max_abs_difference": 0.005,
+}
+
+
+def history_loss(goals: dict[str, Any], margin: float = 0.1, ignore: tuple[str, ...] = ()
+                 ) -> float:
+    """Sum of squared misses of the goals (each in its GOAL_SCALES unit), with a band of
+    ``margin`` units inside each bound so that the optimum sits inside; nan counts as a
+    miss of 10 units; goals named in ``ignore`` do not count."""
+    total = 0.0
+    for k, g in goals.items():
+        if k in ignore:
+            continue
+        lo, hi = g["goal"]
+        v, u = g["value"], GOAL_SCALES[k]
+        if not math.isfinite(v):
+            total += 100.0
+            continue
+        miss = max(0.0, (lo + margin * u) - v, v - (hi - margin * u)) / u
+        total += miss * miss
+    return total
+
+
+def tune_history(params: HalfSarcomereParams, free: dict[str, tuple[float, float, float]],
+                 dt_s: float, max_evaluations: int = 100, log=None,
+                 ignore: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Fit the parameters ``free`` (name -> (start, low, high), searched in log10) of
+    ``params`` to the goals of :data:`HISTORY_GOALS` (:func:`history_goals` without the
+    fine-dt check, :func:`history_loss`) by a bounded Nelder-Mead search of at most
+    ``max_evaluations`` evaluations (goals in ``ignore`` not counted: those no value of
+    ``free`` can reach). Returns the best values, their loss and goals, and every
+    evaluation (``log``, if given, is called with each)."""
+    from scipy.optimize import minimize
+
+    names = list(free)
+    lo = np.log10([free[n][1] for n in names])
+    hi = np.log10([free[n][2] for n in names])
+    trail: list[dict[str, Any]] = []
+    best: dict[str, Any] = {"loss": math.inf}
+
+    def values(z: np.ndarray) -> dict[str, float]:
+        return {n: float(10.0 ** np.clip(z[i], lo[i], hi[i])) for i, n in enumerate(names)}
+
+    def cost(z: np.ndarray) -> float:
+        v = values(z)
+        try:
+            g = history_goals(params.replace(**v), dt_s, fine_dt_s=None)["goals"]
+        except Exception as exc:  # a candidate the model refuses (e.g. dt too long)
+            rec = {"values": v, "loss": 1e6, "error": str(exc)}
+        else:
+            rec = {"values": v, "loss": history_loss(g, ignore=ignore),
+                   "goals": {k: x["value"] for k, x in g.items()}}
+        trail.append(rec)
+        if log is not None:
+            log(rec)
+        if rec["loss"] < best["loss"]:
+            best.update(rec)
+        return rec["loss"]
+
+    z0 = np.log10([free[n][0] for n in names])
+    minimize(cost, z0, method="Nelder-Mead",
+             options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-4,
+                      "initial_simplex": np.vstack([z0] + [z0 + 0.25 * np.eye(len(z0))[i]
+                                                           for i in range(len(z0))])})
+    return {"best": best, "evaluations": trail, "free": {n: list(free[n]) for n in names}}
 
 
 # ------------------------------------------------------------------ a preset's figures
@@ -490,7 +572,10 @@ def preset_figures(name: str, fine_dt_s: float = 1e-5, v_max_L0_per_s: float = 1
     if quick:
         return out
     out["isotonic_releases"] = isotonic_check(p, dt)
-    out["history"] = history_figures({"preset": name}, dt, FAST_REST_S, pre_hold_s=0.5)
+    # with the OFF state: its rests and a settled pool (settle_seconds) before the stretches
+    out["history"] = history_figures({"preset": name}, dt,
+                                     OFF_REST_S if p.off_state else FAST_REST_S,
+                                     pre_hold_s=settle_seconds(p, 0.5))
     ss = run_variant(protocol_variant("small_steps", {"preset": name}, dt)).summary
     out["small_steps"] = {k: ss[k] for k in (
         "step_nm", "force_before_N_per_m2", "force_drop_per_nm_N_per_m2",
@@ -517,18 +602,62 @@ def preset_thesis() -> HalfSarcomereParams:
     return preset("thesis")
 
 
+def load_tune_spec(path: str) -> dict[str, Any]:
+    """A tune spec (YAML): ``name``, ``base`` (a HalfSarcomereParams.from_dict mapping),
+    ``dt_s``, ``free`` (name -> {start, min, max}, searched in log10), ``ignore`` (goals
+    not counted), ``max_evaluations``; see config/fits/skeletal_fast_history.yaml."""
+    from ..core.yaml_files import load_yaml_mapping
+    from .errors import FitError
+
+    d = load_yaml_mapping(path, "tune spec", FitError)
+    base = HalfSarcomereParams.from_dict(d["base"])
+    free = {k: (float(v["start"]), float(v["min"]), float(v["max"]))
+            for k, v in d["free"].items()}
+    return {"name": d["name"], "base": base, "dt_s": float(d["dt_s"]), "free": free,
+            "ignore": tuple(d.get("ignore", ())),
+            "max_evaluations": int(d.get("max_evaluations", 100))}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m xbridge_ros.fitting.curves PRESET --out FILE.json``: the figures."""
+    """``python -m xbridge_ros.fitting.curves PRESET --out FILE.json``: the figures;
+    ``--goals``: the issue-24 goals (:func:`history_goals`) instead;
+    ``--tune SPEC.yaml``: :func:`tune_history` of a tune spec, writing
+    ``<name>_tune_report.json`` and ``<name>_params.yaml`` into the --out directory."""
     import argparse
     import json
+    from pathlib import Path
 
     from .report import _clean
 
     ap = argparse.ArgumentParser(description="figures of a fitted preset (JSON)")
-    ap.add_argument("preset")
+    ap.add_argument("preset", help="preset name, or with --tune a tune spec (YAML)")
     ap.add_argument("--out", required=True)
     ap.add_argument("--fine-dt", type=float, default=1e-5)
+    ap.add_argument("--goals", action="store_true", help="the issue-24 goals only")
+    ap.add_argument("--tune", action="store_true", help="PRESET is a tune spec")
+    ap.add_argument("--vmax", type=float, default=10.0,
+                    help="Vmax of the DeGroote-Fregly curve of --goals, L0/s (default 10)")
     a = ap.parse_args(argv)
+    if a.tune:
+        spec = load_tune_spec(a.preset)
+        out_dir = Path(a.out)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        r = tune_history(spec["base"], spec["free"], spec["dt_s"], spec["max_evaluations"],
+                         ignore=spec["ignore"])
+        best = spec["base"].replace(**r["best"]["values"])
+        (out_dir / f"{spec['name']}_tune_report.json").write_text(
+            json.dumps(_clean({"spec": a.preset, **r}), indent=1) + "\n")
+        best.to_yaml(out_dir / f"{spec['name']}_params.yaml")
+        print(f"loss {r['best']['loss']:.4g}: wrote {out_dir}")
+        return 0
+    if a.goals:
+        from ..core.params import preset
+
+        data = history_goals(preset(a.preset), fine_dt_s=a.fine_dt, v_max_L0_per_s=a.vmax)
+        with open(a.out, "w") as h:
+            h.write(json.dumps(_clean(data), indent=2) + "\n")
+        print(f"wrote {a.out}")
+        return 0
     data = preset_figures(a.preset, a.fine_dt)
     data["thesis_reference"] = thesis_reference()
     with open(a.out, "w") as h:

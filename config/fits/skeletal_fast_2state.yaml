@@ -1,8 +1,11 @@
-# Fit spec of the skeletal_fast preset (docs/fitting.md). Rerun with
-#   nice -n 5 xbridge fit config/fits/skeletal_fast.yaml --out fit_out --seed 15 --local-cluster 2
-# and copy the values of fit_out/skeletal_fast_params.yaml into the preset
-# (xbridge_ros/core/params.py, _PRESETS["skeletal_fast"]).
-name: skeletal_fast
+# Fit spec of the two-state skeletal_fast_2state preset (issue 15; it was named
+# skeletal_fast until issue 24 refitted that name; docs/fitting.md). Rerun with
+#   nice -n 5 xbridge fit config/fits/skeletal_fast_2state.yaml --out fit_out --seed 15 --local-cluster 2
+# and copy the values of fit_out/skeletal_fast_2state_params.yaml into the preset
+# (xbridge_ros/core/params.py, _PRESETS["skeletal_fast_2state"]).
+# Its force-velocity target reads 100 nm ramps: at compliance_factor 0.1 a transient
+# (issue 24); kept as it was so that the fit reproduces the shipped set.
+name: skeletal_fast_2state
 description: >
   A fast skeletal half-sarcomere: the two-state model with the thesis rate shapes (Gaussian
   attachment, piecewise cubic detachment) and every rate constant, the power stroke, the
