@@ -45,7 +45,7 @@ def stretch_release(T: int, dt: float, v_up: float = 2000.0, v_down: float = 200
 
 # ----------------------------------------------------------------- defaults
 def test_every_extension_is_off_by_default():
-    for name in ("thesis", "thesis_passive", "gaussian_quartic", "skeletal_fast"):
+    for name in ("thesis", "thesis_passive", "gaussian_quartic", "skeletal_fast_2state"):
         p = preset(name)
         assert p.off_state is False and not p.titin_on and p.rate_set != "thesis_cliff"
         b = HalfSarcomereBatch(p)
@@ -54,7 +54,7 @@ def test_every_extension_is_off_by_default():
 
 
 def test_recorded_params_without_the_new_keys_are_the_same_set():
-    for name in ("thesis", "skeletal_fast"):
+    for name in ("thesis", "skeletal_fast_2state"):
         old = {k: v for k, v in preset(name).to_dict().items() if k not in NEW_KEYS}
         assert HalfSarcomereParams.from_dict(old) == preset(name)
 
@@ -161,7 +161,7 @@ def test_heads_are_conserved_and_backends_agree(protocol, phi, k_on):
 
 @pytest.mark.skipif(len(BACKENDS) < 2, reason="needs numba")
 def test_backends_agree_with_every_extension_on_including_slack():
-    p = ext_params("skeletal_fast", rate_set="thesis_cliff", detach_cliff_x_nm=6.0,
+    p = ext_params("skeletal_fast_2state", rate_set="thesis_cliff", detach_cliff_x_nm=6.0,
                    detach_cliff_per_s=3000.0)
     dt, T = 1e-4, 6000
     cmd = stretch_release(T, dt, v_up=300.0, v_down=30000.0)
@@ -197,7 +197,7 @@ def test_state_round_trip_continues_bit_identically(backend):
 
 # ---------------------------------------------------------------- the cliff
 def test_cliff_rate_set():
-    base = preset("skeletal_fast")
+    base = preset("skeletal_fast_2state")
     p = base.replace(rate_set="thesis_cliff", detach_cliff_x_nm=5.0, detach_cliff_per_s=4000.0)
     x = strain_grid_nm(p)
     f0, g0 = rates_per_s(base)
