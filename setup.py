@@ -61,7 +61,8 @@ setup(
         ("share/" + package_name + "/config/models",
          glob("config/models/*.xml") + glob("config/models/*.yaml")),
         ("share/" + package_name + "/config/fits", glob("config/fits/*.yaml")),
-        ("share/" + package_name + "/msg_defs/std_msgs/msg", glob("msg_defs/std_msgs/msg/*.msg")),
+        *((f"share/{package_name}/msg_defs/{pkg}/msg", glob(f"msg_defs/{pkg}/msg/*.msg"))
+          for pkg in ("std_msgs", "sensor_msgs", "builtin_interfaces", "diagnostic_msgs")),
     ],
     # Plain dependencies only: a `pip install .` never pulls ROS wheels over a
     # system ROS. The PyPI ROS 2 wheels are the explicit extra `ros`.
@@ -88,7 +89,10 @@ setup(
             "ros-ament-index-python",
             "ros-geometry-msgs",
         ],
-        "body": ["mujoco>=3.1"],
+        # the hopper body; gymnasium for its environment XbridgeHopper-v0 (docs/gym.md)
+        "body": ["mujoco>=3.1", "gymnasium>=1.0,<2"],
+        # optional: the short training example of docs/gym.md (brings torch, large)
+        "rl": ["stable-baselines3>=2.3"],
         "fast": ["numba>=0.59"],
         # optional: xbridge simulate reads/writes *.parquet (much faster than CSV)
         "parquet": ["pyarrow>=14"],
@@ -99,6 +103,8 @@ setup(
             "pytest>=7",
             "hypothesis>=6",
             "ruff>=0.5",
+            # lint-imports: the layer contract in .importlinter (tests/test_lint.py)
+            "import-linter>=2.18",
             "rosbags>=0.10",
             "opensim>=4.5",
             "colcon-core",
