@@ -18,7 +18,7 @@ from typing import Any
 #: Boltzmann constant, J K^-1.
 BOLTZMANN_J_PER_K = 1.381e-23
 
-RATE_SETS = ("thesis", "gaussian_quartic")
+RATE_SETS = ("thesis", "gaussian_quartic", "thesis_cliff")
 PASSIVE_MODES = ("off", "linear", "exponential")
 
 
@@ -53,6 +53,18 @@ class HalfSarcomereParams:
           ``detach_pos_coeff_per_s_nm3`` (x - ``detach_pos_x_nm``)^3 above it.
         * ``"gaussian_quartic"``: f(x) = ``k1_per_s`` * dx * exp(-k_cb x^2 / (2e18 kT)),
           g(x) = ``k2_per_s`` + ``k3_per_s_nm4`` (x + x_ps)^4.
+        * ``"thesis_cliff"``: the thesis shapes, but g(x) = ``detach_cliff_per_s`` for
+          x >= ``detach_cliff_x_nm`` (a forcible-detachment cliff; docs/model.md).
+    Myosin OFF state (docs/model.md; off unless ``off_state``)
+        ``off_state`` (bool), ``k_to_off_per_s`` (ON -> OFF), ``k_to_on_per_s`` (OFF -> ON,
+        times 1 + ``off_k_force`` max(F, 0) / ``off_force_ref_N_per_m2``),
+        ``off_park_fraction`` (share, 0..1, of the heads detached from strains at or
+        beyond ``off_park_x_nm`` that park OFF), ``initial_off_fraction`` (0..1, after
+        reset).
+    Active titin (docs/model.md; off while ``titin_k_active_N_per_m2_per_nm`` is 0)
+        force f_act ``titin_k_active_N_per_m2_per_nm`` max(0, L - L_t), the anchor L_t
+        following L with the time constant ``titin_tau_passive_s`` + f_act
+        (``titin_tau_active_s`` - ``titin_tau_passive_s``).
     Passive force
         ``passive_mode`` ``"off"`` (thesis), ``"linear"``:
         ``k_passive_N_per_m2_per_nm`` * (L - ``passive_slack_length_nm``), or
@@ -109,6 +121,22 @@ class HalfSarcomereParams:
     k1_per_s: float = 200.0
     k2_per_s: float = 3.0
     k3_per_s_nm4: float = 0.01
+    # forcible-detachment cliff (rate_set "thesis_cliff" only)
+    detach_cliff_x_nm: float = 10.0
+    detach_cliff_per_s: float = 5000.0
+    # myosin OFF state (docs/model.md): off unless off_state
+    off_state: bool = False
+    k_to_off_per_s: float = 0.0
+    k_to_on_per_s: float = 0.0
+    off_k_force: float = 0.0
+    off_force_ref_N_per_m2: float = 1.62e5
+    off_park_fraction: float = 0.0
+    off_park_x_nm: float = 1.0
+    initial_off_fraction: float = 0.0
+    # active titin (docs/model.md): off while titin_k_active_N_per_m2_per_nm == 0
+    titin_k_active_N_per_m2_per_nm: float = 0.0
+    titin_tau_passive_s: float = 0.01
+    titin_tau_active_s: float = 10.0
     # numerics: the time step the parameter set is meant to run at (0 = no recommendation)
     recommended_dt_s: float = 0.0
     # passive force
@@ -142,7 +170,8 @@ class HalfSarcomereParams:
         positive = (
             "dx_nm", "thin_filament_nm", "thick_filament_nm", "head_density_per_m2",
             "k_cb_N_per_m", "temperature_K", "compliance_factor", "max_rate_per_s",
-            "passive_length_scale_nm", "min_length_nm",
+            "passive_length_scale_nm", "min_length_nm", "off_force_ref_N_per_m2",
+            "titin_tau_passive_s", "titin_tau_active_s",
         )
         for name in positive:
             if getattr(self, name) <= 0:
@@ -153,6 +182,8 @@ class HalfSarcomereParams:
             "detach_neg_coeff_per_s_nm3", "detach_pos_coeff_per_s_nm3", "k1_per_s",
             "k2_per_s", "k3_per_s_nm4", "k_passive_N_per_m2_per_nm",
             "passive_sigma_N_per_m2", "passive_offset_N_per_m2", "recommended_dt_s",
+            "detach_cliff_per_s", "k_to_off_per_s", "k_to_on_per_s", "off_k_force",
+            "titin_k_active_N_per_m2_per_nm",
         )
         for name in non_negative:
             if getattr(self, name) < 0:
@@ -181,6 +212,22 @@ class HalfSarcomereParams:
                 f"parameter detach_pos_x_nm={self.detach_pos_x_nm!r} must be >= "
                 f"detach_neg_x_nm={self.detach_neg_x_nm!r}")
         self._validate_slack()
+        self._validate_extensions()
+
+    def _validate_extensions(self) -> None:
+        """The OFF state's switch a bool and its fractions in [0, 1] (the rates and the
+        titin stiffness are checked with the other non-negative values)."""
+        if not isinstance(self.off_state, bool):
+            raise ParameterError(f"parameter off_state={self.off_state!r} is not true or false")
+        for name in ("off_park_fraction", "initial_off_fraction"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ParameterError(
+                    f"parameter {name}={getattr(self, name)!r} must be in [0, 1]")
+
+    @property
+    def titin_on(self) -> bool:
+        """True when the active titin element is on (its stiffness > 0)."""
+        return self.titin_k_active_N_per_m2_per_nm > 0
 
     def _validate_slack(self) -> None:
         """The slack section: tolerances >= 0, the bound fraction at most 1, the onset
@@ -304,9 +351,11 @@ _PRESETS: dict[str, HalfSarcomereParams] = {
         rate_set="gaussian_quartic",
         description="MyoSim-style rates: Gaussian attachment, quartic detachment "
                     "(illustrative constants, not fitted)"),
-    # produced by `xbridge fit config/fits/skeletal_fast.yaml` (docs/fitting.md); the same
-    # values as config/fits/skeletal_fast_params.yaml (a test checks they agree)
-    "skeletal_fast": HalfSarcomereParams(
+    # issue 15's skeletal_fast (renamed in issue 24, values unchanged, so that recordings,
+    # figures and the hopper made with it replay): produced by `xbridge fit
+    # config/fits/skeletal_fast_2state.yaml` (docs/fitting.md); the same values as
+    # config/fits/skeletal_fast_2state_params.yaml (a test checks they agree)
+    "skeletal_fast_2state": HalfSarcomereParams(
         max_rate_per_s=20000.0,
         attach_rate_per_s=106.1415985968332,
         attach_width_factor=33.03192581142947,
@@ -326,6 +375,56 @@ _PRESETS: dict[str, HalfSarcomereParams] = {
                     "DeGroote-Fregly 2016 force-length and steady-state force-velocity "
                     "curves (Vmax 10 L0/s); run at dt = 1e-4 s; docs/fitting.md"),
 }
+# issue 24 (docs/fitting.md, docs/model.md): skeletal_fast_2state time-scaled to a steady
+# Vmax of 10 L0/s, with the myosin OFF state and active titin tuned to the history goals by
+# `python -m xbridge_ros.fitting.curves config/fits/skeletal_fast_history.yaml --tune`;
+# the same values as config/fits/skeletal_fast_params.yaml (a test checks they agree)
+_PRESETS["skeletal_fast"] = _PRESETS["skeletal_fast_2state"].replace(
+        attach_rate_per_s=77.98794901,
+        detach_base_per_s=41.85681603,
+        detach_offset_per_s=97.59147865,
+        detach_neg_coeff_per_s_nm3=0.01184997392,
+        detach_pos_coeff_per_s_nm3=2.449667209,
+        max_rate_per_s=14695.07715,
+        off_state=True,
+        k_to_off_per_s=0.024,
+        k_to_on_per_s=0.34478054140535747,
+        off_k_force=0.6256367090530619,
+        off_park_fraction=0.39945083784694246,
+        off_park_x_nm=0.787761216967928,
+        initial_off_fraction=0.06507935562039212,
+        titin_k_active_N_per_m2_per_nm=957.6554523097656,
+        titin_tau_active_s=10.0,
+        description="issue 24: skeletal_fast_2state time-scaled to steady Vmax 10 L0/s, with "
+                    "the myosin OFF state (stretch-side parking) and active titin tuned to the "
+                    "history goals (config/fits/skeletal_fast_history.yaml); run at dt = 1e-4 "
+                    "s; docs/fitting.md")
+# issue 24: the cat soleus of the published experiments (BENCHMARKS.md), fitted by
+# `xbridge fit config/fits/cat_soleus.yaml` on their fit split only; the same values as
+# config/fits/cat_soleus_params.yaml (a test checks they agree)
+_PRESETS["cat_soleus"] = _PRESETS["skeletal_fast_2state"].replace(
+        compliance_factor=0.4230223591887351,
+        max_rate_per_s=6833.21,
+        attach_rate_per_s=18.391842532706992,
+        detach_base_per_s=126.01437053607903,
+        detach_offset_per_s=63.34933692618904,
+        detach_neg_coeff_per_s_nm3=1.1630798425470132,
+        detach_pos_coeff_per_s_nm3=1.1391,
+        off_state=True,
+        k_to_off_per_s=0.024,
+        k_to_on_per_s=0.39,
+        off_k_force=0.5,
+        off_park_fraction=0.3445780728199153,
+        off_park_x_nm=0.75,
+        initial_off_fraction=0.058,
+        titin_k_active_N_per_m2_per_nm=122.38737181512053,
+        titin_tau_active_s=10.0,
+        recommended_dt_s=0.0002,
+        description="issue 24: the cat soleus of Kirsch 1994 / Herzog & Leonard 2002, fitted "
+                    "by xbridge fit config/fits/cat_soleus.yaml (seed 24) on the fit split of "
+                    "BENCHMARKS.md (Kirsch 0.8 mm / 35 Hz, Herzog & Leonard 9 mm/s, "
+                    "DeGroote-Fregly force-velocity with Vmax 4.65 L0/s); run at dt = 2e-4 s; "
+                    "docs/fitting.md")
 
 
 def preset_names() -> tuple[str, ...]:
@@ -335,8 +434,10 @@ def preset_names() -> tuple[str, ...]:
 
 def preset(name: str) -> HalfSarcomereParams:
     """A named parameter set: ``thesis`` (default), ``thesis_passive``, ``gaussian_quartic``,
-    ``skeletal_fast`` (fitted to the DeGroote-Fregly curves, Vmax 10 L0/s; run it at its
-    ``recommended_dt_s`` = 0.1 ms; see docs/fitting.md)."""
+    ``skeletal_fast`` (issue 24: steady Vmax 10 L0/s with the myosin OFF state and active
+    titin; run it at its ``recommended_dt_s`` = 0.1 ms), ``skeletal_fast_2state`` (issue
+    15's two-state skeletal_fast, unchanged), ``cat_soleus`` (fitted to the fit split of
+    the published cat soleus experiments; 0.2 ms); see docs/fitting.md."""
     try:
         return _PRESETS[name]
     except KeyError:

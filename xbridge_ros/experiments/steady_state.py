@@ -69,23 +69,69 @@ def steady_ramp_seconds(params: HalfSarcomereParams) -> float:
     return float(np.clip(8.0 / float(np.min(g)), 0.05, 5.0))
 
 
+def steady_ramp_nm(params: HalfSarcomereParams, passes: float = 1.0,
+                   floor_nm: float = 100.0) -> float:
+    """Ramp length (nm of half-sarcomere) that carries a bound head across the whole strain
+    grid ``passes`` times: passes (x_max - x_min) / compliance_factor, at least floor_nm.
+
+    A ramp shorter than that leaves heads on the grid that attached before it began, so
+    its force is a transient (with compliance_factor 0.1 a 100 nm ramp moves the strain by
+    10 nm of a 40 nm grid; issue 24); with the ramp time also at most
+    :func:`steady_ramp_seconds`, every head is either carried off or has detached."""
+    return max(floor_nm, passes * (params.x_max_nm - params.x_min_nm) / params.compliance_factor)
+
+
+def settle_seconds(params: HalfSarcomereParams, base_s: float = 0.1) -> float:
+    """Isometric settling time before a steady readout: base_s, or with the myosin OFF state
+    on (docs/model.md), five time constants of its slowest exchange, 5 / (k_to_off +
+    k_to_on), at most 30 s."""
+    if not params.off_state:
+        return base_s
+    b = params.k_to_off_per_s + params.k_to_on_per_s
+    return float(base_s if b <= 0 else max(base_s, min(30.0, 5.0 / b)))
+
+
 def steady_force_velocity(params: HalfSarcomereParams, velocities_L0_per_s: Any,
                           dt_s: float | None = None, f_act: float = 1.0,
-                          ramp_nm: float = 100.0, max_ramp_s: float | None = None,
+                          ramp_nm: float | None = None, max_ramp_s: float | None = None,
                           settle_s: float | None = None,
                           backend: str = "auto") -> dict[str, np.ndarray]:
     """Steady-state force (bridges + passive) over isometric force, by long ramps.
 
     Each velocity (L0/s, + = shortening) is a cell of one batch: isometric at ``f_act``,
     then a ramp at that velocity whose command reaches L0 on the last step; the ramp
-    lasts ``ramp_nm`` / v, at most ``max_ramp_s`` (default :func:`steady_ramp_seconds`)
-    and at least 10 ms. ``dt_s`` defaults to ``params.recommended_dt_s`` or 1 ms.
+    lasts ``ramp_nm`` / v (default :func:`steady_ramp_nm`: one pass of the strain grid),
+    at most ``max_ramp_s`` (default :func:`steady_ramp_seconds`) and at least 10 ms.
+    ``settle_s`` defaults to max(0.1, min(1, max_ramp)), or :func:`settle_seconds` with the
+    OFF state on (its pool is then settled; during a ramp of < 1 s it barely moves, so the
+    curve is the fast cycling's at the isometric OFF fraction, what a lab release reads).
+    ``dt_s`` defaults to ``params.recommended_dt_s`` or 1 ms. With the default ramp,
+    lengthening points (v < 0) start no shorter than halfway from ``min_length_nm`` to L0
+    (a ramp of one grid pass would start below the thick filament length; lengthening
+    heads detach at high strain long before they cross the grid).
     Returns ``velocity_L0_per_s``, ``force_over_isometric``, ``force_iso_N_per_m2``.
     """
     v = np.asarray(velocities_L0_per_s, dtype=float)
     dt = dt_s or params.recommended_dt_s or 1e-3
     max_ramp = max_ramp_s or steady_ramp_seconds(params)
+    if ramp_nm is None:
+        ramp_nm = steady_ramp_nm(params)
+        short_ramp = min(ramp_nm, 0.5 * (params.optimal_length_nm - params.min_length_nm))
+        if np.any(v < 0) and short_ramp < ramp_nm:
+            neg = v < 0
+            out = np.empty(v.size)
+            a = steady_force_velocity(params, v[~neg], dt, f_act, ramp_nm, max_ramp, settle_s,
+                                      backend) if np.any(~neg) else None
+            b = steady_force_velocity(params, v[neg], dt, f_act, short_ramp, max_ramp,
+                                      settle_s, backend)
+            if a is not None:
+                out[~neg] = a["force_over_isometric"]
+            out[neg] = b["force_over_isometric"]
+            return {"velocity_L0_per_s": v, "force_over_isometric": out,
+                    "force_iso_N_per_m2": b["force_iso_N_per_m2"]}
     settle = settle_s if settle_s is not None else max(0.1, min(1.0, max_ramp))
+    if settle_s is None and params.off_state:
+        settle = max(settle, settle_seconds(params))
     fa, cmd = steady_ramp_inputs(v, dt, params.optimal_length_nm, f_act, settle, ramp_nm,
                                  max_ramp, 0.01)
     if np.any(cmd <= 0):
