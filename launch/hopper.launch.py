@@ -7,14 +7,13 @@ The muscle's parameters are those the offline hopper runs with
 body_node ends the run after ``duration_s`` of simulated time; the launch then ends.
 """
 
+from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
-
-from launch import LaunchDescription
 
 #: The loop step, s (body_node's ``loop_dt_s``; the muscle ticks once per step).
 LOOP_DT_S = 0.001

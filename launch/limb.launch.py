@@ -8,13 +8,12 @@ file (docs/muscle_node.md), e.g. ``soleus.cross_section_area_m2: 1.0e-4`` for it
 ``force`` topic in N (``muscle_states``' effort is in N for every muscle anyway).
 """
 
+from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
-
-from launch import LaunchDescription
 
 #: The default limb's muscles.
 MUSCLES = ("soleus", "gastrocnemius", "tibialis_anterior")
