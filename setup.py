@@ -51,6 +51,8 @@ setup(
     license="Apache-2.0",
     python_requires=">=3.10",
     packages=find_packages(exclude=["tests", "tests.*"]),
+    # the benchmark's small derived data tables (docs/benchmark/DATA.md)
+    package_data={"xbridge_ros.benchmark": ["data/*.csv"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -59,7 +61,10 @@ setup(
         ("share/" + package_name + "/config/models",
          glob("config/models/*.xml") + glob("config/models/*.yaml")),
         ("share/" + package_name + "/config/fits", glob("config/fits/*.yaml")),
-        ("share/" + package_name + "/msg_defs/std_msgs/msg", glob("msg_defs/std_msgs/msg/*.msg")),
+        *((f"share/{package_name}/msg_defs/{pkg}/msg", glob(f"msg_defs/{pkg}/msg/*.msg"))
+          for pkg in ("std_msgs", "sensor_msgs", "builtin_interfaces", "diagnostic_msgs")),
+        # `ros2 launch xbridge_ros muscle.launch.py` (limb, hopper): docs/muscle_node.md
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     # Plain dependencies only: a `pip install .` never pulls ROS wheels over a
     # system ROS. The PyPI ROS 2 wheels are the explicit extra `ros`.
@@ -85,8 +90,13 @@ setup(
             "ros-rmw-fastrtps-cpp",
             "ros-ament-index-python",
             "ros-geometry-msgs",
+            # protocol_player: rosbag2 bags in sqlite3 or with message compression
+            "rosbags>=0.10",
         ],
-        "body": ["mujoco>=3.1"],
+        # the hopper body; gymnasium for its environment XbridgeHopper-v0 (docs/gym.md)
+        "body": ["mujoco>=3.1", "gymnasium>=1.0,<2"],
+        # optional: the short training example of docs/gym.md (brings torch, large)
+        "rl": ["stable-baselines3>=2.3"],
         "fast": ["numba>=0.59"],
         # optional: xbridge simulate reads/writes *.parquet (much faster than CSV)
         "parquet": ["pyarrow>=14"],
@@ -97,6 +107,8 @@ setup(
             "pytest>=7",
             "hypothesis>=6",
             "ruff>=0.5",
+            # lint-imports: the layer contract in .importlinter (tests/test_lint.py)
+            "import-linter>=2.18",
             "rosbags>=0.10",
             "opensim>=4.5",
             "colcon-core",

@@ -8,12 +8,13 @@
     per_muscle_topics: true     # with muscles: the std_msgs topics of each muscle too (read-only)
     dt_s: 0.0                   # model time step, s; 0 = the preset's recommended_dt_s, else 0.001 (read-only)
     publish_rate_hz: 1000.0     # tick rate on the node clock, Hz (runtime-changeable)
-    preset: thesis              # thesis | thesis_passive | gaussian_quartic (read-only)
+    preset: thesis              # thesis | thesis_passive | gaussian_quartic | skeletal_fast (read-only)
     params_file: ""             # YAML model parameters; "" = use preset (read-only)
     initial_length_nm: 1160.0   # length and length command at start and after ~/reset, nm
     initial_activation: 0.0     # activation at start and after ~/reset, 0..1
-    cross_section_area_m2: 0.0  # 0 = force as stress N m^-2; > 0 = force in N
-    qos_depth: 10               # KEEP_LAST depth of all topics (read-only)
+    cross_section_area_m2: 0.0  # 0 = force topic as stress N m^-2; > 0 = in N (muscle_states effort: N always)
+    qos_depth: 10               # KEEP_LAST depth of the output topics (read-only)
+    qos_command_depth: 1000     # KEEP_LAST depth of the command subscriptions; lost ones are counted (read-only)
     qos_reliability: reliable   # reliable | best_effort (read-only)
     qos_command_reliability: reliable  # of the command subscriptions; best-effort publishers get a twin (read-only)
     timed_command_interpolation: hold  # muscle_commands (stamped): hold | linear (read-only)
@@ -27,7 +28,7 @@
     tick_thread_priority: 0     # 1..99: SCHED_FIFO tick thread (needs CAP_SYS_NICE or rtprio); 0 normal (read-only)
     step_mode: tick             # tick (ticks at publish_rate_hz) | cosim (stamped requests run the steps; docs/cosim.md) (read-only)
     use_sim_time: false         # true: model time follows /clock
-    sim_time_anchor_s: 0.0      # under use_sim_time: /clock time the schedule is anchored at; 0 = first /clock (read-only)
+    sim_time_anchor_s: 0.0      # under sim time: /clock time the schedule is anchored at; 0 = the first /clock (read-only)
     # ---- modes (docs/muscle_node.md "Modes"; all read-only)
     mode: length                # length (length_cmd, nm) | mtu (mtu_length_cmd, m) | force (force_cmd)
     activation_input: direct    # direct (activation, 0..1) | calcium (calcium, mol/L)

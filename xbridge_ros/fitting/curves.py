@@ -1,7 +1,8 @@
 """Steady-state force-velocity of a parameter set, and the figures of a fitted preset.
 
 Force-velocity here is the *steady state*: by long constant-velocity ramps (the protocol
-of :class:`~xbridge_ros.fitting.targets.ForceVelocityTarget`, run as one batch) or by
+of :class:`~xbridge_ros.fitting.targets.ForceVelocityTarget`, run as one batch:
+:mod:`xbridge_ros.experiments.steady_state`, whose names this module re-exports) or by
 isotonic releases (:func:`xbridge_ros.core.force_control.run_isotonic_release`, the lab
 method), never a force read 25 ms into a 50 ms ramp (a transient of bridge elasticity,
 which scales as 1 / ramp duration; MODEL_SPEC "Rates").
@@ -23,83 +24,30 @@ import numpy as np
 from ..core.hill import HillMuscle
 from ..core.model import HalfSarcomereBatch
 from ..core.params import HalfSarcomereParams
-from ..core.rates import rates_per_s
-from .targets import ForceVelocityTarget
+from ..experiments.steady_state import (  # noqa: F401  (re-exported: their old home)
+    ZERO_FORCE_FRACTION,
+    settle_seconds,
+    steady_force_velocity,
+    steady_ramp_nm,
+    steady_ramp_seconds,
+    steady_state_vmax_L0_per_s,
+)
 
 
-def steady_ramp_seconds(params: HalfSarcomereParams) -> float:
-    """Longest ramp a steady-state point needs: 8 / (slowest detachment rate), 0.05..5 s."""
-    _, g = rates_per_s(params)
-    return float(np.clip(8.0 / float(np.min(g)), 0.05, 5.0))
+def steady_state_check(params: HalfSarcomereParams, velocities_L0_per_s: Any,
+                       dt_s: float | None = None, ramp_nm: float | None = None,
+                       factor: float = 1.5) -> dict[str, Any]:
+    """Is the force-velocity readout steady? The same points by ramps ``factor`` times as
+    long (in length and time limit): ``max_abs_difference`` (fractions of isometric force)
+    is how much a longer ramp still changes the readout (0 for a true steady state)."""
+    ramp = ramp_nm if ramp_nm is not None else steady_ramp_nm(params)
+    a = steady_force_velocity(params, velocities_L0_per_s, dt_s, ramp_nm=ramp)
+    b = steady_force_velocity(params, velocities_L0_per_s, dt_s, ramp_nm=factor * ramp,
+                              max_ramp_s=factor * steady_ramp_seconds(params))
+    d = np.abs(a["force_over_isometric"] - b["force_over_isometric"])
+    return {"velocity_L0_per_s": np.asarray(velocities_L0_per_s, float).tolist(),
+            "ramp_nm": ramp, "factor": factor, "max_abs_difference": float(np.max(d))}
 
-
-def steady_force_velocity(params: HalfSarcomereParams, velocities_L0_per_s: Any,
-                          dt_s: float | None = None, f_act: float = 1.0,
-                          ramp_nm: float = 100.0, max_ramp_s: float | None = None,
-                          settle_s: float | None = None,
-                          backend: str = "auto") -> dict[str, np.ndarray]:
-    """Steady-state force (bridges + passive) over isometric force, by long ramps.
-
-    Each velocity (L0/s, + = shortening) is a cell of one batch: isometric at ``f_act``,
-    then a ramp at that velocity whose command reaches L0 on the last step; the ramp
-    lasts ``ramp_nm`` / v, at most ``max_ramp_s`` (default :func:`steady_ramp_seconds`)
-    and at least 10 ms. ``dt_s`` defaults to ``params.recommended_dt_s`` or 1 ms.
-    Returns ``velocity_L0_per_s``, ``force_over_isometric``, ``force_iso_N_per_m2``.
-    """
-    v = np.asarray(velocities_L0_per_s, dtype=float)
-    dt = dt_s or params.recommended_dt_s or 1e-3
-    max_ramp = max_ramp_s or steady_ramp_seconds(params)
-    settle = settle_s if settle_s is not None else max(0.1, min(1.0, max_ramp))
-    t = ForceVelocityTarget(name="fv", kind="force_velocity", weight=1.0, x=v,
-                            data=np.zeros(v.size), scale=1.0, f_act=f_act, settle_s=settle,
-                            ramp_nm=ramp_nm, max_ramp_s=max_ramp, min_ramp_s=0.01)
-    proto = t.protocol(dt, params)
-    batch = HalfSarcomereBatch(params, n_cells=proto.n_cells,
-                               initial_length_nm=proto.initial_length_nm, backend=backend)
-    force = np.empty(proto.n_cells)
-    T = proto.n_steps
-    for k in range(0, T, 2000):
-        out = batch.run(dt, proto.f_act[k:k + 2000], proto.cmd_length_nm[k:k + 2000])
-        force = out["force"][-1]
-    return {"velocity_L0_per_s": v, "force_over_isometric": force[:-1] / force[-1],
-            "force_iso_N_per_m2": float(force[-1])}
-
-
-#: A steady force below this fraction of isometric counts as zero (slack, rounding).
-ZERO_FORCE_FRACTION = 1e-6
-
-
-def _first_zero(v: np.ndarray, F: np.ndarray) -> tuple[float, float] | None:
-    """The interval of the first fall of F from above to at most ZERO_FORCE_FRACTION."""
-    for j in range(1, v.size):
-        if F[j - 1] > ZERO_FORCE_FRACTION >= F[j]:
-            return float(v[j - 1]), float(v[j])
-    return None
-
-
-def steady_state_vmax_L0_per_s(params: HalfSarcomereParams, dt_s: float | None = None,
-                               f_act: float = 1.0, backend: str = "auto") -> float:
-    """Unloaded steady-state shortening velocity (L0/s): where steady bridge force falls to 0.
-
-    Any constant offset force (``passive_offset_N_per_m2``) is removed first: this is the
-    speed at which the bridges themselves bear nothing. Found on a geometric velocity grid
-    from 1e-4 to 100 L0/s, then refined on a linear grid inside the bracket and
-    interpolated. NaN if the force never falls to zero there.
-    """
-    p = params.replace(passive_offset_N_per_m2=0.0)
-    v = np.geomspace(1e-4, 100.0, 49)
-    F = steady_force_velocity(p, v, dt_s, f_act, backend=backend)["force_over_isometric"]
-    br = _first_zero(v, F)
-    if br is None:
-        return math.nan
-    v2 = np.linspace(br[0], br[1], 17)
-    F2 = steady_force_velocity(p, v2, dt_s, f_act, backend=backend)["force_over_isometric"]
-    br2 = _first_zero(v2, F2)
-    if br2 is None:
-        return br[1]
-    j = int(np.searchsorted(v2, br2[1]))
-    f1, f2 = F2[j - 1], max(F2[j], 0.0)
-    return float(v2[j - 1] + f1 * (v2[j] - v2[j - 1]) / (f1 - f2)) if f1 != f2 else br2[1]
 
 
 def hill_error(params: HalfSarcomereParams, v_max_L0_per_s: float = 10.0, n: int = 21,
@@ -228,6 +176,208 @@ def dt_convergence(params_map: dict[str, Any], names: tuple[str, ...], dt_s: flo
     return out
 
 
+# ------------------------------------------------- the history goals of issue 24
+#: Rest times (s) of the history experiment for a preset with the OFF state (slow memory).
+OFF_REST_S = [0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 3.0, 5.0]
+#: The goals of issue 24 for a fast, history-dependent preset: name -> (low, high). The
+#: upper bounds on lengthening force and force enhancement are not the issue's: they keep
+#: a fit near real muscle (lengthening force 1.5-1.9 F0, Katz 1939, Lombardi & Piazzesi
+#: 1990; residual enhancement of 5-30 % F0 after stretches of about 10 %, Herzog 2006)
+#: instead of buying the other goals with an outsized titin spring.
+HISTORY_GOALS = {
+    "steady_vmax_L0_per_s": (9.0, 11.0),
+    "fv_rms_error_shortening": (0.0, 0.05),
+    "lengthening_force_at_minus_1_L0_per_s": (1.3, 2.0),
+    "elastic_limit_fraction_L0": (0.003, 0.01),
+    "first_stretch_excess_fraction_F0": (0.03, math.inf),
+    "second_stretch_loss_fraction": (0.5, 1.0),
+    "recovery_time_constant_s": (0.5, 2.0),
+    "force_enhancement_fraction_F0": (0.05, 0.3),
+    "force_depression_fraction_F0": (-math.inf, -0.03),
+    "fv_fine_dt_max_abs_difference": (0.0, 0.02),
+}
+
+
+def _run_chunks(batch: HalfSarcomereBatch, dt: float, fa: np.ndarray, cmd: np.ndarray,
+                key: str = "force") -> np.ndarray:
+    """batch.run in chunks of 4000 steps; the ``key`` output of every step (T, N)."""
+    parts = []
+    for k in range(0, fa.shape[0], 4000):
+        parts.append(batch.run(dt, fa[k:k + 4000], cmd[k:k + 4000])[key])
+    return np.concatenate(parts)
+
+
+def first_stretch(params: HalfSarcomereParams, dt_s: float, speed_nm_per_s: float = 118.2,
+                  stretch_s: float = 0.6, start_nm: float = 1130.0,
+                  settle_s: float | None = None) -> dict[str, Any]:
+    """The first stretch of the history experiment, alone: the short-range-stiffness peak,
+    its excess over the lowest force after it, and the elastic limit (the stretch at the
+    peak, as a fraction of L0)."""
+    settle = settle_s if settle_s is not None else settle_seconds(params, 1.0)
+    n0, n1 = int(round(settle / dt_s)), int(round(stretch_s / dt_s))
+    cmd = np.concatenate([np.full(n0, start_nm),
+                          start_nm + speed_nm_per_s * dt_s * np.arange(1, n1 + 1)])
+    b = HalfSarcomereBatch(params, 1, initial_length_nm=start_nm)
+    F = _run_chunks(b, dt_s, np.ones((cmd.size, 1)), cmd[:, None], "force_active")[:, 0]
+    F_iso, Fs = float(F[n0 - 1]), F[n0:]
+    half = max(1, Fs.size // 2)
+    k = int(np.argmax(Fs[:half]))
+    return {"isometric_N_per_m2": F_iso, "peak_N_per_m2": float(Fs[k]),
+            "excess_N_per_m2": float(max(0.0, Fs[k] - Fs[k:].min())),
+            "elastic_limit_fraction_L0": (k + 1) * dt_s * speed_nm_per_s
+            / params.optimal_length_nm}
+
+
+def enhancement_depression(params: HalfSarcomereParams, dt_s: float,
+                           stretch_fraction: float = 0.1, speed_L0_per_s: float = 0.5,
+                           hold_s: float = 1.0, settle_s: float | None = None
+                           ) -> dict[str, Any]:
+    """Force enhancement after a stretch and depression after a shortening, ``hold_s``
+    after the end of the ramp: from 0.95 to 1.05 L0 (stretch_fraction 0.1) and back, each
+    against an isometric cell at the end length activated as long; in fractions of the
+    isometric force at L0 (a fifth cell)."""
+    L0 = params.optimal_length_nm
+    lo, hi = L0 * (1 - stretch_fraction / 2), L0 * (1 + stretch_fraction / 2)
+    settle = settle_s if settle_s is not None else settle_seconds(params, 0.5)
+    n0 = int(round(settle / dt_s))
+    n1 = max(1, int(round(stretch_fraction / speed_L0_per_s / dt_s)))
+    n2 = int(round(hold_s / dt_s))
+    ramp = np.linspace(0.0, 1.0, n1 + 1)[1:]
+    up = np.concatenate([np.full(n0, lo), lo + (hi - lo) * ramp, np.full(n2, hi)])
+    down = np.concatenate([np.full(n0, hi), hi - (hi - lo) * ramp, np.full(n2, lo)])
+    T = up.size
+    cmd = np.stack([up, np.full(T, hi), down, np.full(T, lo), np.full(T, L0)], 1)
+    b = HalfSarcomereBatch(params, 5, initial_length_nm=cmd[0])
+    F = _run_chunks(b, dt_s, np.ones((T, 5)), cmd)[-1]
+    return {"force_enhancement_fraction_F0": float((F[0] - F[1]) / F[4]),
+            "force_depression_fraction_F0": float((F[2] - F[3]) / F[4]),
+            "stretched_N_per_m2": float(F[0]), "isometric_long_N_per_m2": float(F[1]),
+            "shortened_N_per_m2": float(F[2]), "isometric_short_N_per_m2": float(F[3]),
+            "isometric_L0_N_per_m2": float(F[4]), "hold_s": hold_s,
+            "off_fraction_end": b.off_fraction.tolist()}
+
+
+def history_goals(params: HalfSarcomereParams, dt_s: float | None = None,
+                  fine_dt_s: float | None = 1e-5, rest_s: list[float] | None = None,
+                  v_max_L0_per_s: float = 10.0) -> dict[str, Any]:
+    """Every figure of the goals of issue 24 (:data:`HISTORY_GOALS`) for a parameter set,
+    each with its goal and whether it is met: steady force-velocity (Vmax, rms against
+    DeGroote-Fregly over 0..10 L0/s, lengthening at -1 L0/s, convergence against
+    ``fine_dt_s``), the first stretch (excess, elastic limit), the history experiment
+    (loss on the second stretch, recovery time constant) and force enhancement /
+    depression one second after a 10 % stretch / shortening. ``v_max_L0_per_s``: the
+    Vmax of the DeGroote-Fregly curve (and of the Vmax goal, +-10 %); 10 for the goals of
+    issue 24, 4.65 for the cat soleus."""
+    dt = dt_s or params.recommended_dt_s or 1e-3
+    fv = hill_error(params, v_max_L0_per_s, n=21, dt_s=dt)
+    lengthening = steady_force_velocity(params, [-0.5, -1.0], dt)["force_over_isometric"]
+    fs = first_stretch(params, dt)
+    rests = rest_s or OFF_REST_S
+    pmap = params.to_dict()
+    pmap.pop("description", None)
+    h = history_figures(pmap, dt, rests, pre_hold_s=settle_seconds(params, 1.0))
+    fe = enhancement_depression(params, dt)
+    ex1 = h["first_stretch_peak_excess_N_per_m2"]
+    vals: dict[str, float] = {
+        "steady_vmax_L0_per_s": steady_state_vmax_L0_per_s(params, dt),
+        "fv_rms_error_shortening": fv["rms_error"],
+        "lengthening_force_at_minus_1_L0_per_s": float(lengthening[1]),
+        "elastic_limit_fraction_L0": fs["elastic_limit_fraction_L0"],
+        "first_stretch_excess_fraction_F0": fs["excess_N_per_m2"] / fs["isometric_N_per_m2"],
+        "second_stretch_loss_fraction": (
+            1.0 - h["second_stretch_peak_excess_N_per_m2"] / ex1) if ex1 > 0 else 0.0,
+        "recovery_time_constant_s": h["recovery_time_constant_s"],
+        "force_enhancement_fraction_F0": fe["force_enhancement_fraction_F0"],
+        "force_depression_fraction_F0": fe["force_depression_fraction_F0"],
+    }
+    if fine_dt_s:
+        fine = hill_error(params, v_max_L0_per_s, n=21, dt_s=fine_dt_s)
+        vals["fv_fine_dt_max_abs_difference"] = float(np.max(np.abs(np.subtract(
+            fv["model_force_over_isometric"], fine["model_force_over_isometric"]))))
+    bands = dict(HISTORY_GOALS)
+    bands["steady_vmax_L0_per_s"] = (0.9 * v_max_L0_per_s, 1.1 * v_max_L0_per_s)
+    goals = {k: {"value": v, "goal": list(bands[k]),
+                 "met": bool(bands[k][0] <= v <= bands[k][1])}
+             for k, v in vals.items()}
+    return {"dt_s": dt, "v_max_L0_per_s": v_max_L0_per_s, "goals": goals,
+            "all_met": all(g["met"] for g in goals.values()),
+            "force_velocity": fv, "lengthening_force_over_isometric": lengthening.tolist(),
+            "first_stretch": fs, "history": h, "enhancement_depression": fe}
+
+
+#: The unit of each goal's miss in :func:`history_loss` (a miss of one unit costs 1).
+GOAL_SCALES = {
+    "steady_vmax_L0_per_s": 0.5, "fv_rms_error_shortening": 0.01,
+    "lengthening_force_at_minus_1_L0_per_s": 0.1, "elastic_limit_fraction_L0": 0.001,
+    "first_stretch_excess_fraction_F0": 0.01, "second_stretch_loss_fraction": 0.1,
+    "recovery_time_constant_s": 0.2, "force_enhancement_fraction_F0": 0.01,
+    "force_depression_fraction_F0": 0.01, "fv_fine_dt_max_abs_difference": 0.005,
+}
+
+
+def history_loss(goals: dict[str, Any], margin: float = 0.1, ignore: tuple[str, ...] = ()
+                 ) -> float:
+    """Sum of squared misses of the goals (each in its GOAL_SCALES unit), with a band of
+    ``margin`` units inside each bound so that the optimum sits inside; nan counts as a
+    miss of 10 units; goals named in ``ignore`` do not count."""
+    total = 0.0
+    for k, g in goals.items():
+        if k in ignore:
+            continue
+        lo, hi = g["goal"]
+        v, u = g["value"], GOAL_SCALES[k]
+        if not math.isfinite(v):
+            total += 100.0
+            continue
+        miss = max(0.0, (lo + margin * u) - v, v - (hi - margin * u)) / u
+        total += miss * miss
+    return total
+
+
+def tune_history(params: HalfSarcomereParams, free: dict[str, tuple[float, float, float]],
+                 dt_s: float, max_evaluations: int = 100, log=None,
+                 ignore: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Fit the parameters ``free`` (name -> (start, low, high), searched in log10) of
+    ``params`` to the goals of :data:`HISTORY_GOALS` (:func:`history_goals` without the
+    fine-dt check, :func:`history_loss`) by a bounded Nelder-Mead search of at most
+    ``max_evaluations`` evaluations (goals in ``ignore`` not counted: those no value of
+    ``free`` can reach). Returns the best values, their loss and goals, and every
+    evaluation (``log``, if given, is called with each)."""
+    from scipy.optimize import minimize
+
+    names = list(free)
+    lo = np.log10([free[n][1] for n in names])
+    hi = np.log10([free[n][2] for n in names])
+    trail: list[dict[str, Any]] = []
+    best: dict[str, Any] = {"loss": math.inf}
+
+    def values(z: np.ndarray) -> dict[str, float]:
+        return {n: float(10.0 ** np.clip(z[i], lo[i], hi[i])) for i, n in enumerate(names)}
+
+    def cost(z: np.ndarray) -> float:
+        v = values(z)
+        try:
+            g = history_goals(params.replace(**v), dt_s, fine_dt_s=None)["goals"]
+        except Exception as exc:  # a candidate the model refuses (e.g. dt too long)
+            rec = {"values": v, "loss": 1e6, "error": str(exc)}
+        else:
+            rec = {"values": v, "loss": history_loss(g, ignore=ignore),
+                   "goals": {k: x["value"] for k, x in g.items()}}
+        trail.append(rec)
+        if log is not None:
+            log(rec)
+        if rec["loss"] < best["loss"]:
+            best.update(rec)
+        return rec["loss"]
+
+    z0 = np.log10([free[n][0] for n in names])
+    minimize(cost, z0, method="Nelder-Mead",
+             options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-4,
+                      "initial_simplex": np.vstack([z0] + [z0 + 0.25 * np.eye(len(z0))[i]
+                                                           for i in range(len(z0))])})
+    return {"best": best, "evaluations": trail, "free": {n: list(free[n]) for n in names}}
+
+
 # ------------------------------------------------------------------ a preset's figures
 #: Experiments whose time-step convergence the preset figures check (quick forms).
 CONVERGENCE_EXPERIMENTS = ("force_length", "force_velocity", "ramp_hold_velocity",
@@ -309,7 +459,10 @@ def preset_figures(name: str, fine_dt_s: float = 1e-5, v_max_L0_per_s: float = 1
     if quick:
         return out
     out["isotonic_releases"] = isotonic_check(p, dt)
-    out["history"] = history_figures({"preset": name}, dt, FAST_REST_S, pre_hold_s=0.5)
+    # with the OFF state: its rests and a settled pool (settle_seconds) before the stretches
+    out["history"] = history_figures({"preset": name}, dt,
+                                     OFF_REST_S if p.off_state else FAST_REST_S,
+                                     pre_hold_s=settle_seconds(p, 0.5))
     ss = run_variant(protocol_variant("small_steps", {"preset": name}, dt)).summary
     out["small_steps"] = {k: ss[k] for k in (
         "step_nm", "force_before_N_per_m2", "force_drop_per_nm_N_per_m2",
@@ -336,18 +489,62 @@ def preset_thesis() -> HalfSarcomereParams:
     return preset("thesis")
 
 
+def load_tune_spec(path: str) -> dict[str, Any]:
+    """A tune spec (YAML): ``name``, ``base`` (a HalfSarcomereParams.from_dict mapping),
+    ``dt_s``, ``free`` (name -> {start, min, max}, searched in log10), ``ignore`` (goals
+    not counted), ``max_evaluations``; see config/fits/skeletal_fast_history.yaml."""
+    from ..core.yaml_files import load_yaml_mapping
+    from .errors import FitError
+
+    d = load_yaml_mapping(path, "tune spec", FitError)
+    base = HalfSarcomereParams.from_dict(d["base"])
+    free = {k: (float(v["start"]), float(v["min"]), float(v["max"]))
+            for k, v in d["free"].items()}
+    return {"name": d["name"], "base": base, "dt_s": float(d["dt_s"]), "free": free,
+            "ignore": tuple(d.get("ignore", ())),
+            "max_evaluations": int(d.get("max_evaluations", 100))}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m xbridge_ros.fitting.curves PRESET --out FILE.json``: the figures."""
+    """``python -m xbridge_ros.fitting.curves PRESET --out FILE.json``: the figures;
+    ``--goals``: the issue-24 goals (:func:`history_goals`) instead;
+    ``--tune SPEC.yaml``: :func:`tune_history` of a tune spec, writing
+    ``<name>_tune_report.json`` and ``<name>_params.yaml`` into the --out directory."""
     import argparse
     import json
+    from pathlib import Path
 
     from .report import _clean
 
     ap = argparse.ArgumentParser(description="figures of a fitted preset (JSON)")
-    ap.add_argument("preset")
+    ap.add_argument("preset", help="preset name, or with --tune a tune spec (YAML)")
     ap.add_argument("--out", required=True)
     ap.add_argument("--fine-dt", type=float, default=1e-5)
+    ap.add_argument("--goals", action="store_true", help="the issue-24 goals only")
+    ap.add_argument("--tune", action="store_true", help="PRESET is a tune spec")
+    ap.add_argument("--vmax", type=float, default=10.0,
+                    help="Vmax of the DeGroote-Fregly curve of --goals, L0/s (default 10)")
     a = ap.parse_args(argv)
+    if a.tune:
+        spec = load_tune_spec(a.preset)
+        out_dir = Path(a.out)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        r = tune_history(spec["base"], spec["free"], spec["dt_s"], spec["max_evaluations"],
+                         ignore=spec["ignore"])
+        best = spec["base"].replace(**r["best"]["values"])
+        (out_dir / f"{spec['name']}_tune_report.json").write_text(
+            json.dumps(_clean({"spec": a.preset, **r}), indent=1) + "\n")
+        best.to_yaml(out_dir / f"{spec['name']}_params.yaml")
+        print(f"loss {r['best']['loss']:.4g}: wrote {out_dir}")
+        return 0
+    if a.goals:
+        from ..core.params import preset
+
+        data = history_goals(preset(a.preset), fine_dt_s=a.fine_dt, v_max_L0_per_s=a.vmax)
+        with open(a.out, "w") as h:
+            h.write(json.dumps(_clean(data), indent=2) + "\n")
+        print(f"wrote {a.out}")
+        return 0
     data = preset_figures(a.preset, a.fine_dt)
     data["thesis_reference"] = thesis_reference()
     with open(a.out, "w") as h:

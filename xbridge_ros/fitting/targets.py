@@ -23,8 +23,10 @@ Kinds (YAML ``kind:``; lengths nm, time s, stress N m^-2, velocity L0/s, + = sho
     ``f_act``, then shortening (or lengthening) at constant velocity v so that the command
     reaches ``read_length_nm`` (default L0) on the last step, after a ramp of
     ``ramp_nm`` (default 100 nm) or ``max_ramp_s`` (default 0.1 s), whichever is shorter
-    in time, and at least ``min_ramp_s`` (default 0.01 s): long enough that the bound
-    distribution has reached its steady state (check with
+    in time, and at least ``min_ramp_s`` (default 0.01 s); ``ramp_grid_passes`` > 0 (the
+    refitted presets use 1) lengthens ``ramp_nm`` to that many passes of a bound head
+    across the strain grid, passes (x_max - x_min) / compliance_factor of the spec's base:
+    long enough that the bound distribution has reached its steady state (check with
     :func:`xbridge_ros.fitting.curves.steady_state_check`), not a transient read 25 ms
     into a 50 ms ramp. The value is the force of the last step over the isometric force of
     a reference cell held at ``read_length_nm``. A half-sarcomere ramped faster than it
@@ -45,6 +47,12 @@ Kinds (YAML ``kind:``; lengths nm, time s, stress N m^-2, velocity L0/s, + = sho
     target (as stress; divided by the tick's area where one was set). The recording's
     ``dt_s`` must equal the spec's.
 
+``benchmark``
+    Cells of a benchmark experiment (``experiment: kirsch1994 | herzog_leonard2002``,
+    ``cells: fit | all | [...]``, ``allow_validation``; see
+    :mod:`xbridge_ros.benchmark.fit_target`); validation cells are refused unless
+    ``allow_validation: true``.
+
 Every target has ``name`` (default its kind and index), ``weight`` (default 1) and
 ``scale`` (the unit of its residuals; default 1 for normalised curves, else the largest
 |force| of the data). Residual i of a target is sqrt(weight / m) (model_i - data_i) /
@@ -63,12 +71,12 @@ import numpy as np
 
 from ..core.hill import HillMuscle
 from ..core.params import HalfSarcomereParams
-from .errors import FitError
-from .spec import number
+from ..experiments.steady_state import ramp_durations_s, steady_ramp_inputs
+from .errors import FitError, number
 
 #: Fewest data points a target may have.
 MIN_POINTS = 3
-KINDS = ("force_length", "force_velocity", "timeseries", "recording")
+KINDS = ("force_length", "force_velocity", "timeseries", "recording", "benchmark")
 
 
 @dataclass
@@ -161,31 +169,28 @@ class ForceVelocityTarget(Target):
     max_ramp_s: float = 0.1
     min_ramp_s: float = 0.01
     read_length_nm: float = 0.0
+    ramp_grid_passes: float = 0.0
+
+    def ramp_length_nm(self, base: HalfSarcomereParams) -> float:
+        """``ramp_nm``, or with ``ramp_grid_passes`` > 0 at least that many passes of a
+        bound head across the strain grid, passes (x_max - x_min) / compliance_factor of
+        the spec's base (issue 24: a 100 nm ramp at compliance 0.1 is a transient)."""
+        if self.ramp_grid_passes <= 0:
+            return self.ramp_nm
+        grid = (base.x_max_nm - base.x_min_nm) / base.compliance_factor
+        return max(self.ramp_nm, self.ramp_grid_passes * grid)
 
     def ramp_durations_s(self, base: HalfSarcomereParams) -> np.ndarray:
-        v = np.abs(self.x) * base.optimal_length_nm
-        with np.errstate(divide="ignore"):
-            t = np.where(v > 0, self.ramp_nm / np.where(v > 0, v, 1.0), self.max_ramp_s)
-        return np.clip(t, self.min_ramp_s, self.max_ramp_s)
+        return ramp_durations_s(self.x, base.optimal_length_nm, self.ramp_length_nm(base),
+                                self.max_ramp_s, self.min_ramp_s)
 
     def protocol(self, dt_s: float, base: HalfSarcomereParams) -> Protocol:
-        L0 = base.optimal_length_nm
-        Lr = self.read_length_nm or L0
-        ramps = np.maximum(1, np.round(self.ramp_durations_s(base) / dt_s).astype(int))
-        n_settle = max(1, int(round(self.settle_s / dt_s)))
-        T = n_settle + int(ramps.max())
-        vel = np.append(self.x * L0, 0.0)  # nm/s, + = shortening; last: reference cell
-        ramps = np.append(ramps, 1)
-        cmd = np.empty((T, vel.size))
-        k = np.arange(T)[:, None]
-        # the command reaches Lr on the last step; before the ramp it holds the start
-        steps_to_end = (T - 1) - k  # 0 on the last step
-        start = Lr + vel * ramps * dt_s
-        cmd[:] = np.where(steps_to_end >= ramps, start, Lr + vel * steps_to_end * dt_s)
+        fa, cmd = steady_ramp_inputs(self.x, dt_s, base.optimal_length_nm, self.f_act,
+                                     self.settle_s, self.ramp_length_nm(base),
+                                     self.max_ramp_s, self.min_ramp_s, self.read_length_nm)
         if np.any(cmd <= 0):
             raise FitError(f"target {self.name!r}: a ramp would need a length <= 0 nm; "
                            "shorten ramp_nm or max_ramp_s")
-        fa = np.full((T, vel.size), self.f_act)
         return Protocol(fa, cmd, cmd[0].copy())
 
     def model_values(self, force: np.ndarray) -> np.ndarray:
@@ -268,21 +273,25 @@ def _check_data(where: str, x: np.ndarray, y: np.ndarray) -> None:
 _COMMON = ("kind", "name", "weight", "scale")
 
 
-def parse_target(where: str, data: Any, base_dir: Path) -> Target:
+def parse_target(where: str, data: Any, base_dir: Path, *,
+                 allow_truncated: bool = False) -> Target:
     """One entry of ``targets:`` (see the module docstring)."""
     if not isinstance(data, dict):
         raise FitError(f"{where}: expected a mapping")
     kind = data.get("kind")
     if kind not in KINDS:
         raise FitError(f"{where}: kind={kind!r} is not one of {', '.join(KINDS)}")
-    name = data.get("name", f"{kind}")
+    name = data.get("name", f"{kind}_{data.get('experiment')}" if kind == "benchmark"
+                    else f"{kind}")
     if not isinstance(name, str) or not name:
         raise FitError(f"{where}: name must be a non-empty string")
     weight = number(f"{where}.weight", data.get("weight", 1.0), positive=True)
     where = f"{where} ({name})"
     if kind in ("force_length", "force_velocity"):
         return _parse_curve(where, kind, name, weight, data)
-    return _parse_series(where, kind, name, weight, data, base_dir)
+    if kind == "benchmark":
+        return _parse_benchmark(where, name, weight, data)
+    return _parse_series(where, kind, name, weight, data, base_dir, allow_truncated)
 
 
 def _allowed(where: str, data: dict, extra: tuple[str, ...]) -> None:
@@ -297,7 +306,7 @@ def _parse_curve(where: str, kind: str, name: str, weight: float, d: dict) -> Ta
     extra = ("source", "points", "f_act", "settle_s") + (
         ("lengths_nm", "normalize", "sigma_max_N_per_m2", "L0_nm") if fl else
         ("velocities_L0_per_s", "v_max_L0_per_s", "ramp_nm", "max_ramp_s", "min_ramp_s",
-         "read_length_nm", "L0_nm"))
+         "read_length_nm", "L0_nm", "ramp_grid_passes"))
     _allowed(where, d, extra)
     source = d.get("source")
     if (source is None) == ("points" not in d):
@@ -358,7 +367,10 @@ def _parse_curve(where: str, kind: str, name: str, weight: float, d: dict) -> Ta
         ramp_nm=number(f"{where}.ramp_nm", d.get("ramp_nm", 100.0), positive=True),
         max_ramp_s=number(f"{where}.max_ramp_s", d.get("max_ramp_s", 0.1), positive=True),
         min_ramp_s=number(f"{where}.min_ramp_s", d.get("min_ramp_s", 0.01), positive=True),
-        read_length_nm=number(f"{where}.read_length_nm", d.get("read_length_nm", 0.0)))
+        read_length_nm=number(f"{where}.read_length_nm", d.get("read_length_nm", 0.0)),
+        ramp_grid_passes=number(f"{where}.ramp_grid_passes", d.get("ramp_grid_passes", 0.0)))
+    if t.ramp_grid_passes < 0:
+        raise FitError(f"{where}.ramp_grid_passes: {t.ramp_grid_passes!r} must be >= 0")
     if t.min_ramp_s > t.max_ramp_s:
         raise FitError(f"{where}: min_ramp_s must not exceed max_ramp_s")
     return t
@@ -404,7 +416,7 @@ def read_timeseries_csv(path: Path, where: str) -> dict[str, np.ndarray]:
 
 
 def _parse_series(where: str, kind: str, name: str, weight: float, d: dict,
-                  base_dir: Path) -> Target:
+                  base_dir: Path, allow_truncated: bool = False) -> Target:
     key = "csv" if kind == "timeseries" else "mcap"
     _allowed(where, d, (key,))
     if not isinstance(d.get(key), str):
@@ -432,7 +444,7 @@ def _parse_series(where: str, kind: str, name: str, weight: float, d: dict,
                             scale=_scale(where, d, F), x_label="time (s)",
                             y_label="stress (N m^-2)", step_f_act=fa, step_cmd_nm=cmd,
                             sample_dt_s=float(np.mean(h)), options=opts)
-    return _parse_recording(where, name, weight, d, path)
+    return _parse_recording(where, name, weight, d, path, allow_truncated)
 
 
 def _scale(where: str, d: dict, F: np.ndarray) -> float:
@@ -450,13 +462,14 @@ def _at_rest(info: Any) -> bool:
     return bool(np.all(n == 0)) and info.start_steps_since_reset == 0
 
 
-def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path) -> Target:
+def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path,
+                     allow_truncated: bool = False) -> Target:
     from ..recording import RecordingError
     from ..replay import ReplayError, applied_array, load_run
     from ..runtime.modes import is_plain_length_mode
 
     try:
-        rec, info = load_run(path, need_outputs=True)
+        rec, info = load_run(path, need_outputs=True, allow_truncated=allow_truncated)
         t_ns, applied = applied_array(rec, info)
     except (RecordingError, ReplayError) as exc:
         raise FitError(f"{where}: {exc}") from None
@@ -473,6 +486,8 @@ def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path) 
         raise FitError(f"{where}: {path} resets the model mid-recording; fit one run "
                        "without resets")
     msgs = rec.messages[info.output_topics["force"]]
+    if rec.truncated and len(msgs) == len(applied) - 1:  # the cut fell inside the last tick
+        t_ns, applied = t_ns[:-1], applied[:-1]
     if len(msgs) != len(applied):
         raise FitError(f"{where}: {path}: {len(msgs)} force messages for "
                        f"{len(applied)} applied ticks")
@@ -493,3 +508,42 @@ def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path) 
                         scale=_scale(where, d, F[keep]), x_label="time (s)",
                         y_label="stress (N m^-2)", step_f_act=fa, step_cmd_nm=cmd,
                         read_rows=rows, options=opts)
+
+
+# ------------------------------------------------------------------- benchmark
+@dataclass
+class BenchmarkTarget(Target):
+    """A benchmark experiment's cells (:mod:`xbridge_ros.benchmark.fit_target`)."""
+
+    cells: Any = None
+    dt_s: float = 0.0
+
+    def protocol(self, dt_s: float, base: HalfSarcomereParams) -> Protocol:
+        self.dt_s = dt_s
+        fa, cmd, L = self.cells.protocol(dt_s, base.optimal_length_nm)
+        return Protocol(fa, cmd, L)
+
+    def model_values(self, force: np.ndarray) -> np.ndarray:
+        return self.cells.values(force, self.dt_s)
+
+
+def _parse_benchmark(where: str, name: str, weight: float, d: dict) -> Target:
+    """``{kind: benchmark, experiment: kirsch1994, cells: fit[, allow_validation: true]}``:
+    residuals log(K/K_data), log(B/B_data) (Kirsch) or (F - F_data) / F0 (Herzog &
+    Leonard); validation cells are refused unless allow_validation is true."""
+    from ..benchmark import BenchmarkError
+    from ..benchmark.fit_target import build
+
+    _allowed(where, d, ("experiment", "cells", "allow_validation"))
+    allow = d.get("allow_validation", False)
+    if not isinstance(allow, bool):
+        raise FitError(f"{where}: allow_validation must be true or false")
+    try:
+        cells = build(d.get("experiment"), d.get("cells", "fit"), allow)
+    except BenchmarkError as exc:
+        raise FitError(f"{where}: {exc}") from None
+    n = cells.n_points
+    return BenchmarkTarget(name=name, kind="benchmark", weight=weight, x=np.arange(n),
+                           data=np.zeros(n), scale=number(f"{where}.scale",
+                                                          d.get("scale", 1.0), True),
+                           x_label="point", y_label="residual", cells=cells)

@@ -5,12 +5,14 @@
 
 * publishes a ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics`` (the topic
   ``rqt_robot_monitor`` and the diagnostic aggregator read) with one status for the node
-  (``<node>: muscle loop``: achieved tick rate, tick jitter p99, ticks and steps, skipped
-  and caught-up steps, rejected commands, non-converged solver steps, recording state and
-  bytes written) and one per muscle (``<node>: muscle <name>``: slack, bound fraction,
-  held commands); levels: WARN when the tick rate is below 95 % of ``publish_rate_hz``,
-  steps were skipped, commands rejected or solver steps did not converge in the last
-  period, or a recording stopped on an error; ERROR when the tick thread failed;
+  (``<node name>: muscle loop``, the node's name without namespace as diagnostic_updater
+  writes it, the fully qualified name in ``hardware_id``: achieved tick rate, tick
+  jitter p99, ticks and steps, skipped and caught-up steps, rejected commands,
+  non-converged solver steps, recording state and bytes written) and one per muscle
+  (``<node name>: muscle <name>``: slack, bound fraction, held commands); levels: WARN
+  when the tick rate is below 95 % of ``publish_rate_hz``, steps were skipped, commands
+  rejected or solver steps did not converge in the last period, or a recording stopped
+  on an error; ERROR when the tick thread failed;
 * warns (throttled by the period) while ``use_sim_time`` is on and nothing publishes
   ``/clock`` (the node waits for it and runs no step);
 * warns once, in the first seconds, when another node in the graph has the same fully
@@ -59,6 +61,7 @@ class NodeHealth:
     def _counters(self) -> dict[str, int]:
         n = self._node
         return {"ticks": n.ticks, "skipped": n.skipped_steps, "rejected": n.rejected_commands,
+                "lost": getattr(n, "lost_commands", 0),
                 "unconverged": n.unconverged_steps, "caught_up": n.caught_up_ticks}
 
     def _on_timer(self) -> None:
@@ -72,9 +75,13 @@ class NodeHealth:
             self._check_duplicates()
         now = time.monotonic()
         counters = self._counters()
-        if self._pub is not None and self._pub.get_subscription_count():
+        subscribed = self._pub is not None and self._pub.get_subscription_count()
+        if subscribed or (self._pub is not None and node.is_recording):
             with node.lock:  # consistent reads of the loop between ticks
-                self._pub.publish(self._message(counters, now - self._last_t))
+                msg = self._message(counters, now - self._last_t)
+                if subscribed:
+                    self._pub.publish(msg)
+                node.record_diagnostics(msg)  # the recording holds it as published
         self._last, self._last_t = counters, now
 
     def _check_duplicates(self) -> None:
@@ -103,16 +110,21 @@ class NodeHealth:
             if rate_hz < 0.95 * want_hz and not node.use_sim_time:
                 why.append(f"tick rate {rate_hz:.0f} Hz < 95 % of {want_hz:g} Hz")
             for key, text in (("skipped", "steps skipped"), ("rejected", "commands rejected"),
+                              ("lost", "commands lost before the node took them"),
                               ("unconverged", "solver steps not converged")):
                 if d[key]:
                     why.append(f"{d[key]} {text}")
             if rec["failed"]:
                 why.append(rec["failed"])
+            if rec.get("dropped_ticks"):
+                why.append(f"recording dropped {rec['dropped_ticks']} ticks (writer behind)")
             if why:
                 level = DiagnosticStatus.WARN
-        fqn = node.get_fully_qualified_name()
+        # status names as diagnostic_updater writes them: "<node name>: <task>" (the node
+        # name without namespace or leading slash); the namespace is in hardware_id
+        fqn, prefix = node.get_fully_qualified_name(), node.get_name()
         status = DiagnosticStatus(
-            level=level, name=f"{fqn}: muscle loop", hardware_id=fqn,
+            level=level, name=f"{prefix}: muscle loop", hardware_id=fqn,
             message="; ".join(why) if why else "running",
             values=[_kv("tick_rate_hz", rate_hz), _kv("publish_rate_hz", want_hz),
                     _kv("tick_jitter_p99_us", node.jitter_p99_us()),
@@ -121,10 +133,14 @@ class NodeHealth:
                     _kv("max_steps_per_tick", node.max_steps_per_tick),
                     _kv("tick_scheduling", node.tick_priority or "normal"),
                     _kv("rejected_commands", c["rejected"]),
+                    _kv("lost_commands", c["lost"]),
                     _kv("unconverged_steps", c["unconverged"]),
                     _kv("recording", rec["state"]), _kv("recording_path", rec["path"]),
                     _kv("recording_bytes", rec["bytes"]),
-                    _kv("recording_messages", rec["messages"])])
+                    _kv("recording_messages", rec["messages"]),
+                    _kv("recording_queued", rec.get("queued", 0)),
+                    _kv("recording_dropped_ticks", rec.get("dropped_ticks", 0)),
+                    _kv("recording_dropped_messages", rec.get("dropped_messages", 0))])
         out = [status]
         for m, values in zip(node.loop.muscles, node.last_outputs):
             label = m.name or node.get_name()
@@ -135,7 +151,7 @@ class NodeHealth:
             kv += [_kv(f"held_{k}", v) for k, v in m.commands.values.items()]
             slack = bool(values) and bool(values[m.output_keys.index("slack")])
             out.append(DiagnosticStatus(
-                level=DiagnosticStatus.OK, name=f"{fqn}: muscle {label}", hardware_id=fqn,
+                level=DiagnosticStatus.OK, name=f"{prefix}: muscle {label}", hardware_id=fqn,
                 message="slack" if slack else "taut" if values else "no step yet",
                 values=kv))
         return DiagnosticArray(header=_header(node), status=out)
