@@ -439,6 +439,16 @@ def _areas(info: RunInfo, applied: np.ndarray, idx: dict[str, int]) -> np.ndarra
     return np.full(len(applied), float(info.metadata.get("cross_section_area_m2", 0)))
 
 
+def _muscle_areas(info: RunInfo, result: ReplayResult, prefix: str) -> np.ndarray:
+    """The cross-section area per tick, m^2, of the muscle of output prefix ``prefix``
+    (``""``: the only one; ``<name>/``: its ``<name>.cross_section_area_m2`` field)."""
+    idx = {f: i for i, f in enumerate(result.fields)}
+    field = f"{prefix[:-1]}.cross_section_area_m2"
+    if prefix and field in idx:
+        return result.applied[:, idx[field]]
+    return _areas(info, result.applied, idx)
+
+
 def resimulate(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
                backend: str | None = None) -> ReplayResult:
     """Run the recorded muscle's loop over the applied records (see the module docstring).
@@ -523,8 +533,9 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
 
         muscles = ([(f"{m.name}/", m.driver_config) for m in info.muscles] if info.muscles
                    else [("", info.driver_config)])
+        areas = {prefix: _muscle_areas(info, result, prefix) for prefix, _ in muscles}
         series += [(s.key, s.topic, s.messages, s.sim, s.is_bool) for s in state_series(
-            rec.messages, info.state_topics, muscles, result.outputs)]
+            rec.messages, info.state_topics, muscles, result.outputs, areas)]
     for key, topic, msgs, sim_all, is_bool in series:
         n = min(len(msgs), n_ticks)
         if len(msgs) != n_ticks:

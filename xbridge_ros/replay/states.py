@@ -5,7 +5,8 @@ muscle_node records its stamped outputs of all muscles as it publishes them
 :mod:`xbridge_ros.recording.recorder`). A node of several muscles without
 ``per_muscle_topics`` publishes nothing else, and then they are what :func:`verify
 <xbridge_ros.replay.verify>` compares (where the per-muscle topics are recorded, it
-compares those, which hold the same values): per muscle ``<name>/force`` (``effort``),
+compares those, which hold the same values): per muscle ``<name>/force`` (``effort``, in N:
+the published force times the documented default area where the muscle has none),
 ``<name>/length_m`` (``position``: the fibre length, ``n_half_sarcomeres_in_series`` x
 ``hs_length`` x 1e-9, or fibre + tendon in mtu mode, computed from the re-simulated
 outputs exactly as the node computes it), ``<name>/bound_fraction``, ``<name>/slack`` and,
@@ -20,6 +21,8 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+from ..runtime.modes import effort_scale
 
 #: muscle_activity entry -> output key.
 ACTIVITY_KEYS = {"bound_fraction": "bound_fraction", "slack": "slack",
@@ -47,8 +50,8 @@ def _column(msgs: Sequence[tuple[int, Any]], attr: str, index: int) -> list[tupl
 
 
 def state_series(messages: Mapping[str, list[tuple[int, Any]]], state_topics: Mapping[str, str],
-                 muscles: Sequence[tuple[str, Any]], outputs: Mapping[str, np.ndarray]
-                 ) -> list[StateSeries]:
+                 muscles: Sequence[tuple[str, Any]], outputs: Mapping[str, np.ndarray],
+                 areas_m2: Mapping[str, np.ndarray]) -> list[StateSeries]:
     """The series of the recorded states (module docstring).
 
     Args:
@@ -57,6 +60,9 @@ def state_series(messages: Mapping[str, list[tuple[int, Any]]], state_topics: Ma
         muscles: per muscle, in loop order, its output key prefix (``""`` for a node of
             one muscle, else ``<name>/``) and its DriverConfig.
         outputs: the re-simulated outputs by key (every muscle's).
+        areas_m2: per muscle prefix, its cross-section area per tick (the applied field):
+            the effort is the published force times
+            :func:`~xbridge_ros.runtime.modes.effort_scale` of it (N for every muscle).
     """
     out: list[StateSeries] = []
     states_topic = state_topics.get("muscle_states")
@@ -74,9 +80,9 @@ def state_series(messages: Mapping[str, list[tuple[int, Any]]], state_topics: Ma
                                                           * 1e-9)
             out.append(StateSeries(prefix + "length_m", states_topic,
                                    _column(states, "position", j), length, False))
+            effort = outputs[prefix + "force"] * effort_scale(areas_m2[prefix])
             out.append(StateSeries(prefix + "force", states_topic,
-                                   _column(states, "effort", j), outputs[prefix + "force"],
-                                   False))
+                                   _column(states, "effort", j), effort, False))
     act_topic = state_topics.get("muscle_activity")
     if act_topic and act_topic in messages:
         act = messages[act_topic]

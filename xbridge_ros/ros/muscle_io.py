@@ -44,6 +44,7 @@ from std_msgs.msg import Float64MultiArray
 from ..recording.cdr import JointStateEncoder
 from ..runtime.commands import CommandRejected
 from ..runtime.loop import MuscleLoop, output_column
+from ..runtime.modes import DEFAULT_AREA_M2, effort_scale  # noqa: F401  (DEFAULT_AREA_M2: its old home)
 from ..runtime.throttle import ThrottledReporter
 
 #: Array command topic -> the per-muscle command key it sets.
@@ -51,11 +52,6 @@ ARRAY_COMMANDS = {"activations": "activation", "length_cmds": "length_cmd",
                   "mtu_length_cmds": "mtu_length_cmd", "force_cmds": "force_cmd"}
 #: Minimum time between two warnings about one array topic, s.
 WARN_INTERVAL_S = 1.0
-#: The cross-section area, m^2 (1 cm^2), that ``muscle_states``' ``effort`` gives a muscle
-#: whose ``cross_section_area_m2`` is 0, so that effort is in N for every muscle: at the
-#: thesis preset's isometric stress of about 1.62e5 N m^-2 a fully active muscle pulls
-#: about 16 N (a small mammalian muscle; the cat soleus is of this order).
-DEFAULT_AREA_M2 = 1e-4
 #: How many names :func:`short_list` lists.
 SHORT_LIST_N = 5
 
@@ -179,7 +175,7 @@ class MuscleStateOutputs:
         self._reset: set[int] = set()
 
     def _areas_scale(self) -> np.ndarray:
-        return np.array([1.0 if m.area_m2 > 0 else DEFAULT_AREA_M2 for m in self._muscles])
+        return effort_scale([m.area_m2 for m in self._muscles])
 
     def forget(self, index: int | None = None) -> None:
         """After a reset: the next velocity of that muscle (None: of every muscle) is 0."""

@@ -81,3 +81,20 @@ def published_outputs(out: Mapping[str, Any], mode: str, area_m2: float,
         v["spindle/ia_rate"] = out["ia_rate_spikes_per_s"]
         v["spindle/ii_rate"] = out["ii_rate_spikes_per_s"]
     return v
+
+
+#: The cross-section area, m^2 (1 cm^2), that muscle_node's ``muscle_states`` gives a
+#: muscle whose ``cross_section_area_m2`` is 0, so that its ``effort`` is in N for every
+#: muscle (REP 103): at the thesis preset's isometric stress of about 1.62e5 N m^-2 a fully
+#: active muscle pulls about 16 N (a small mammalian muscle; the cat soleus is of this
+#: order). Here, below the node and the replay, so that both scale effort the same way.
+DEFAULT_AREA_M2 = 1e-4
+
+
+def effort_scale(area_m2):
+    """The factor from a muscle's published ``force`` to its ``muscle_states`` effort in N:
+    1 where it has an area (its force is in N already), else :data:`DEFAULT_AREA_M2`
+    (its force is a stress). Works on floats and numpy arrays of areas."""
+    import numpy as np
+    return np.where(np.asarray(area_m2) > 0, 1.0, DEFAULT_AREA_M2)
+
