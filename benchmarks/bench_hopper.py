@@ -374,10 +374,13 @@ def main() -> int:
     ap.add_argument("--pairs", type=int, default=0,
                     help="only: N back-to-back pairs of live hopper runs, /clock lockstep "
                          "then cosim, and their ratios (for a noisy machine)")
+    ap.add_argument("--busy", action="store_true", help="--pairs with one busy process "
+                                                         "beside the runs")
     a = ap.parse_args()
     os.environ.update(_env())  # this process's rclpy nodes on the same domain and range
     if a.pairs:
-        return pairs(a.pairs, 0.5 if a.quick else 2.0)
+        with (Busy() if a.busy else _Nothing()):
+            return pairs(a.pairs, 0.5 if a.quick else 2.0)
     dur = 0.5 if a.quick else 2.0
     run_offline(LoopConfig(duration_s=0.05))  # warm-up (kernel load)
     print(f"offline closed loop, 1 kHz, {dur:g} s simulated, 10 muscle steps of 0.1 ms per "
