@@ -126,3 +126,44 @@ def test_body_times_out_naming_a_muscle_node_that_does_not_answer(ros_context,
     assert len(lines) == 1, berr
     assert "no reply from the muscle node /cosim_mute/mute_muscle within 1 s" in lines[0]
     assert time.monotonic() - t0 < 60
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_muscle_node_restarted_mid_run_stops_the_body_with_one_line(ros_context, spinner,
+                                                                       tmp_path: Path) -> None:
+    """The muscle process is killed mid-run and started again: the body's re-sent request
+    reaches the new node, which has no session and refuses it; body_node exits 1 with that
+    line (continuing would not be the same run), its recording closed."""
+    mcap = tmp_path / "hop.mcap"
+    muscle = start_muscle("/cosim_rs")
+    body = start_body("/cosim_rs", "duration_s:=600.0", "muscle_timeout_s:=60.0",
+                      f"record_path:={mcap}")
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    states: list = []
+    probe = Node("restart_probe", context=ros_context)
+    probe.create_subscription(JointState, "/cosim_rs/body/joint_states", states.append, 10)
+    spinner.add(probe)
+    again = None
+    try:
+        end = time.monotonic() + 90
+        while len(states) < 50 and time.monotonic() < end:  # well into the run
+            time.sleep(0.05)
+        assert len(states) >= 50 and body.poll() is None
+        muscle.kill()
+        muscle.wait()
+        again = start_muscle("/cosim_rs")
+        _, berr = body.communicate(timeout=120)
+    finally:
+        if body.poll() is None:
+            body.kill()
+        if again is not None:
+            stop(again)
+    assert body.returncode == 1, berr
+    lines = [ln for ln in berr.splitlines() if ln.startswith("[body_node] error")]
+    assert len(lines) == 1, berr
+    assert "refused the request" in lines[0] and "no session" in lines[0], lines[0]
+    r = replay_hopping(mcap)  # what ran before the restart is recorded and replays
+    assert r["n_steps"] > 0 and r["identical"], r["max_abs_diff"]
