@@ -425,3 +425,21 @@ def test_a_reset_mid_run_ends_the_session(ros_context, spinner) -> None:
         client.step(2_000_000, {"activation": 0.3}, 5.0)
     client.start(0, 30.0)  # a new start begins a new session
     assert client.step(1_000_000, {"activation": 0.3}, 5.0).stamp_ns == 1_000_000
+
+
+@pytest.mark.ros
+def test_a_second_start_runs_like_a_fresh_node(ros_context, spinner) -> None:
+    """Run after run on one muscle node: a new start resets every muscle, and the same
+    requests give the same replies bit for bit."""
+    muscle = _muscle_node(ros_context, "/again")
+    spinner.add(muscle)
+    _, client = _client(ros_context, spinner, "/again")
+    assert client.wait_for_server(20.0)
+    L = MUSCLE.rest_mtu_length_m
+    runs = []
+    for _ in range(2):
+        client.start(0, 60.0)
+        runs.append([client.step(k * 1_000_000, {"activation": 0.1 * k,
+                                                 "mtu_length_cmd": L * (1 - 0.002 * k)},
+                                 5.0).position for k in range(1, 8)])
+    assert runs[0] == runs[1]
