@@ -48,6 +48,7 @@ re-runs it offline and checks it.
 from __future__ import annotations
 
 import math
+import struct
 import sys
 import threading
 import time
@@ -62,6 +63,7 @@ from ..body.muscles import (  # noqa: F401 (muscle_node_parameters_for: re-expor
 )
 from ..body.reflex import ReflexParams
 from ..core.params import ParameterError
+from ..recording.cdr import JointStateEncoder, encode_bool, encode_float64
 
 #: Parameters: name -> (default, description). Reflex and perturbation fields are added.
 PARAMS: dict[str, tuple[Any, str]] = {
@@ -96,6 +98,13 @@ ROW_TOPIC = "/hopping/loop_row"
 SIGNAL_TOPICS = {"/hopping/activation": "activation", "/hopping/mtu_length": "mtu_length_m",
                  "/hopping/force": "force_N", "/hopping/ia_rate": "ia_rate_spikes_per_s",
                  "/hopping/height": "height_m", "/hopping/contact": "contact"}
+
+
+#: CDR pieces of the body state messages (little endian, as rclpy on this machine).
+_STAMP = struct.Struct("<iI")
+_F64_LE = struct.Struct("<d")
+#: A force value no real message carries, to find force.z in the WrenchStamped layout.
+_PROBE = -1234567.890625
 
 
 class BodyStartupError(RuntimeError):
@@ -188,6 +197,14 @@ def _make_node_class():
                 self.cosim = CosimClient(self)
             self._Clock, self._Float64, self._Bool = Clock, Float64, Bool
             self._JointState, self._Wrench = JointState, WrenchStamped
+            self._row_index = {f: i for i, f in enumerate(RECORD_FIELDS)}
+            self._js_enc = JointStateEncoder(["hop_z", "leg"], (2, 2, 2), frame_id="world")
+            from rclpy.serialization import serialize_message
+            probe = WrenchStamped()
+            probe.header.frame_id = "world"
+            probe.wrench.force.z = _PROBE
+            self._wrench_tpl = bytearray(serialize_message(probe))
+            self._wrench_fz = bytes(self._wrench_tpl).find(_F64_LE.pack(_PROBE))
             self.writer = None
             if v["record_path"]:
                 self.writer = self._open_recording(v["record_path"])
@@ -275,9 +292,7 @@ def _make_node_class():
                                                            nanosec=t_ns % 10**9)))
 
         def _f64(self, pub, x: float) -> None:
-            m = self._Float64()
-            m.data = float(x)
-            pub.publish(m)
+            pub.publish(encode_float64(float(x)))
 
         # ------------------------------------------------------------------ loop
         def _run(self) -> None:
@@ -460,27 +475,22 @@ def _make_node_class():
                 rec.write_many(t_ns, items)
 
         def _publish_state(self, t_ns: int, row: tuple, st: Any) -> None:
-            from builtin_interfaces.msg import Time
-            r = dict(zip(RECORD_FIELDS, row))
-            stamp = Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
-            js = self._JointState()
-            js.header.stamp = stamp
-            js.header.frame_id = "world"
-            js.name = ["hop_z", "leg"]
-            js.position = [st.height_m, st.leg_extension_m]
-            js.velocity = [st.velocity_m_per_s, st.leg_velocity_m_per_s]
-            js.effort = [st.ground_force_N, r["force_N"]]
-            self._pub_js.publish(js)
-            w = self._Wrench()
-            w.header.stamp = stamp
-            w.header.frame_id = "world"
-            w.wrench.force.z = st.ground_force_N
-            self._pub_w.publish(w)
-            b = self._Bool()
-            b.data = bool(st.contact)
-            self._pub_c.publish(b)
-            self._f64(self._pub_ff, r["feed_forward"])
-            self._f64(self._pub_dia, r["delayed_ia_spikes_per_s"])
+            """The body state stamped t_ns, as CDR bytes laid out once (the same messages
+            as rclpy would serialize; no message object per publish: these publishes
+            overlap the muscle's step and must stay shorter than it)."""
+            r = self._row_index
+            sec, nsec = t_ns // 10**9, t_ns % 10**9
+            self._pub_js.publish(self._js_enc.encode(
+                t_ns, (st.height_m, st.leg_extension_m),
+                (st.velocity_m_per_s, st.leg_velocity_m_per_s),
+                (st.ground_force_N, row[r["force_N"]])))
+            w = self._wrench_tpl
+            _STAMP.pack_into(w, 4, sec, nsec)
+            _F64_LE.pack_into(w, self._wrench_fz, st.ground_force_N)
+            self._pub_w.publish(bytes(w))
+            self._pub_c.publish(encode_bool(bool(st.contact)))
+            self._pub_ff.publish(encode_float64(float(row[r["feed_forward"]])))
+            self._pub_dia.publish(encode_float64(float(row[r["delayed_ia_spikes_per_s"]])))
 
         def summary(self) -> str:
             n = len(self.loop.rows)
