@@ -332,6 +332,15 @@ class McapRecorder:
             longer waits for encoding, chunk building and compression (under a command
             flood most of a tick); a SIGKILL loses at most that period more, and
             :meth:`close` writes everything queued.
+        state_topics: ``{"muscle_states": resolved name, "muscle_activity": ...}``: the
+            channels of :meth:`on_states` (:data:`STATE_TYPES`), or None.
+        diagnostics_topic: the channel of :meth:`on_diagnostics` (``/diagnostics``), or
+            None.
+        diagnostics_qos: its offered QoS (None: ``qos``).
+        max_queue: the bound of the background queue, in units of a message or
+            :data:`UNIT_BYTES` of message bytes (see the module docstring).
+        on_drop: called once with a one-line message when the full queue first drops
+            a tick.
 
     Raises:
         RecordingError: the file cannot be created.
