@@ -51,6 +51,8 @@ setup(
     license="Apache-2.0",
     python_requires=">=3.10",
     packages=find_packages(exclude=["tests", "tests.*"]),
+    # the benchmark's small derived data tables (docs/benchmark/DATA.md)
+    package_data={"xbridge_ros.benchmark": ["data/*.csv"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -87,7 +89,10 @@ setup(
             "ros-ament-index-python",
             "ros-geometry-msgs",
         ],
-        "body": ["mujoco>=3.1"],
+        # the hopper body; gymnasium for its environment XbridgeHopper-v0 (docs/gym.md)
+        "body": ["mujoco>=3.1", "gymnasium>=1.0,<2"],
+        # optional: the short training example of docs/gym.md (brings torch, large)
+        "rl": ["stable-baselines3>=2.3"],
         "fast": ["numba>=0.59"],
         # optional: xbridge simulate reads/writes *.parquet (much faster than CSV)
         "parquet": ["pyarrow>=14"],
@@ -98,6 +103,8 @@ setup(
             "pytest>=7",
             "hypothesis>=6",
             "ruff>=0.5",
+            # lint-imports: the layer contract in .importlinter (tests/test_lint.py)
+            "import-linter>=2.18",
             "rosbags>=0.10",
             "opensim>=4.5",
             "colcon-core",

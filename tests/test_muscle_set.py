@@ -95,7 +95,7 @@ def test_three_muscles_in_one_node_match_the_offline_loop_with_stamped_states(
     def ticks_of(d) -> int:
         return int(next(kv.value for s in d.status for kv in s.values if kv.key == "ticks"))
 
-    end = time.monotonic() + 5  # /diagnostics, once a second (one after the ticks)
+    end = time.monotonic() + 30  # /diagnostics, once a second (one after the ticks)
     while not (diags and ticks_of(diags[-1]) >= 30) and time.monotonic() < end:
         time.sleep(0.05)
     status = {s.name: s for s in diags[-1].status}

@@ -45,6 +45,12 @@ Kinds (YAML ``kind:``; lengths nm, time s, stress N m^-2, velocity L0/s, + = sho
     target (as stress; divided by the tick's area where one was set). The recording's
     ``dt_s`` must equal the spec's.
 
+``benchmark``
+    Cells of a benchmark experiment (``experiment: kirsch1994 | herzog_leonard2002``,
+    ``cells: fit | all | [...]``, ``allow_validation``; see
+    :mod:`xbridge_ros.benchmark.fit_target`); validation cells are refused unless
+    ``allow_validation: true``.
+
 Every target has ``name`` (default its kind and index), ``weight`` (default 1) and
 ``scale`` (the unit of its residuals; default 1 for normalised curves, else the largest
 |force| of the data). Residual i of a target is sqrt(weight / m) (model_i - data_i) /
@@ -63,12 +69,12 @@ import numpy as np
 
 from ..core.hill import HillMuscle
 from ..core.params import HalfSarcomereParams
-from .errors import FitError
-from .spec import number
+from ..experiments.steady_state import ramp_durations_s, steady_ramp_inputs
+from .errors import FitError, number
 
 #: Fewest data points a target may have.
 MIN_POINTS = 3
-KINDS = ("force_length", "force_velocity", "timeseries", "recording")
+KINDS = ("force_length", "force_velocity", "timeseries", "recording", "benchmark")
 
 
 @dataclass
@@ -163,29 +169,16 @@ class ForceVelocityTarget(Target):
     read_length_nm: float = 0.0
 
     def ramp_durations_s(self, base: HalfSarcomereParams) -> np.ndarray:
-        v = np.abs(self.x) * base.optimal_length_nm
-        with np.errstate(divide="ignore"):
-            t = np.where(v > 0, self.ramp_nm / np.where(v > 0, v, 1.0), self.max_ramp_s)
-        return np.clip(t, self.min_ramp_s, self.max_ramp_s)
+        return ramp_durations_s(self.x, base.optimal_length_nm, self.ramp_nm,
+                                self.max_ramp_s, self.min_ramp_s)
 
     def protocol(self, dt_s: float, base: HalfSarcomereParams) -> Protocol:
-        L0 = base.optimal_length_nm
-        Lr = self.read_length_nm or L0
-        ramps = np.maximum(1, np.round(self.ramp_durations_s(base) / dt_s).astype(int))
-        n_settle = max(1, int(round(self.settle_s / dt_s)))
-        T = n_settle + int(ramps.max())
-        vel = np.append(self.x * L0, 0.0)  # nm/s, + = shortening; last: reference cell
-        ramps = np.append(ramps, 1)
-        cmd = np.empty((T, vel.size))
-        k = np.arange(T)[:, None]
-        # the command reaches Lr on the last step; before the ramp it holds the start
-        steps_to_end = (T - 1) - k  # 0 on the last step
-        start = Lr + vel * ramps * dt_s
-        cmd[:] = np.where(steps_to_end >= ramps, start, Lr + vel * steps_to_end * dt_s)
+        fa, cmd = steady_ramp_inputs(self.x, dt_s, base.optimal_length_nm, self.f_act,
+                                     self.settle_s, self.ramp_nm, self.max_ramp_s,
+                                     self.min_ramp_s, self.read_length_nm)
         if np.any(cmd <= 0):
             raise FitError(f"target {self.name!r}: a ramp would need a length <= 0 nm; "
                            "shorten ramp_nm or max_ramp_s")
-        fa = np.full((T, vel.size), self.f_act)
         return Protocol(fa, cmd, cmd[0].copy())
 
     def model_values(self, force: np.ndarray) -> np.ndarray:
@@ -276,13 +269,16 @@ def parse_target(where: str, data: Any, base_dir: Path, *,
     kind = data.get("kind")
     if kind not in KINDS:
         raise FitError(f"{where}: kind={kind!r} is not one of {', '.join(KINDS)}")
-    name = data.get("name", f"{kind}")
+    name = data.get("name", f"{kind}_{data.get('experiment')}" if kind == "benchmark"
+                    else f"{kind}")
     if not isinstance(name, str) or not name:
         raise FitError(f"{where}: name must be a non-empty string")
     weight = number(f"{where}.weight", data.get("weight", 1.0), positive=True)
     where = f"{where} ({name})"
     if kind in ("force_length", "force_velocity"):
         return _parse_curve(where, kind, name, weight, data)
+    if kind == "benchmark":
+        return _parse_benchmark(where, name, weight, data)
     return _parse_series(where, kind, name, weight, data, base_dir, allow_truncated)
 
 
@@ -497,3 +493,42 @@ def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path,
                         scale=_scale(where, d, F[keep]), x_label="time (s)",
                         y_label="stress (N m^-2)", step_f_act=fa, step_cmd_nm=cmd,
                         read_rows=rows, options=opts)
+
+
+# ------------------------------------------------------------------- benchmark
+@dataclass
+class BenchmarkTarget(Target):
+    """A benchmark experiment's cells (:mod:`xbridge_ros.benchmark.fit_target`)."""
+
+    cells: Any = None
+    dt_s: float = 0.0
+
+    def protocol(self, dt_s: float, base: HalfSarcomereParams) -> Protocol:
+        self.dt_s = dt_s
+        fa, cmd, L = self.cells.protocol(dt_s, base.optimal_length_nm)
+        return Protocol(fa, cmd, L)
+
+    def model_values(self, force: np.ndarray) -> np.ndarray:
+        return self.cells.values(force, self.dt_s)
+
+
+def _parse_benchmark(where: str, name: str, weight: float, d: dict) -> Target:
+    """``{kind: benchmark, experiment: kirsch1994, cells: fit[, allow_validation: true]}``:
+    residuals log(K/K_data), log(B/B_data) (Kirsch) or (F - F_data) / F0 (Herzog &
+    Leonard); validation cells are refused unless allow_validation is true."""
+    from ..benchmark import BenchmarkError
+    from ..benchmark.fit_target import build
+
+    _allowed(where, d, ("experiment", "cells", "allow_validation"))
+    allow = d.get("allow_validation", False)
+    if not isinstance(allow, bool):
+        raise FitError(f"{where}: allow_validation must be true or false")
+    try:
+        cells = build(d.get("experiment"), d.get("cells", "fit"), allow)
+    except BenchmarkError as exc:
+        raise FitError(f"{where}: {exc}") from None
+    n = cells.n_points
+    return BenchmarkTarget(name=name, kind="benchmark", weight=weight, x=np.arange(n),
+                           data=np.zeros(n), scale=number(f"{where}.scale",
+                                                          d.get("scale", 1.0), True),
+                           x_label="point", y_label="residual", cells=cells)
