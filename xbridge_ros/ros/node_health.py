@@ -6,11 +6,15 @@
 * publishes a ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics`` (the topic
   ``rqt_robot_monitor`` and the diagnostic aggregator read) with one status for the node
   (``<node>: muscle loop``: achieved tick rate, tick jitter p99, ticks and steps, skipped
-  and caught-up steps, rejected commands, non-converged solver steps, recording state and
-  bytes written) and one per muscle (``<node>: muscle <name>``: slack, bound fraction,
-  held commands); levels: WARN when the tick rate is below 95 % of ``publish_rate_hz``,
-  steps were skipped, commands rejected or solver steps did not converge in the last
-  period, or a recording stopped on an error; ERROR when the tick thread failed;
+  and caught-up steps, rejected commands, commands lost before the node took them
+  (``lost_commands``: gaps in the publishers' sequence numbers), non-converged solver
+  steps, recording state, bytes written, its queue and the ticks and messages it
+  dropped) and one per muscle (``<node>: muscle <name>``: slack, bound fraction, held
+  commands); levels: WARN when the tick rate is below 95 % of ``publish_rate_hz``,
+  steps were skipped, commands rejected or lost or solver steps did not converge in the
+  last period, or a recording stopped on an error or dropped ticks; ERROR when the tick
+  thread failed. While recording, the message is built (and recorded) every period
+  even without a subscriber;
 * warns (throttled by the period) while ``use_sim_time`` is on and nothing publishes
   ``/clock`` (the node waits for it and runs no step);
 * warns once, in the first seconds, when another node in the graph has the same fully
@@ -74,12 +78,14 @@ class NodeHealth:
         now = time.monotonic()
         counters = self._counters()
         subscribed = self._pub is not None and self._pub.get_subscription_count()
-        if subscribed or (self._pub is not None and node.is_recording):
+        recording = self._pub is not None and getattr(node, "is_recording", False)
+        if subscribed or recording:
             with node.lock:  # consistent reads of the loop between ticks
                 msg = self._message(counters, now - self._last_t)
                 if subscribed:
                     self._pub.publish(msg)
-                node.record_diagnostics(msg)  # the recording holds it as published
+                if recording:
+                    node.record_diagnostics(msg)  # the recording holds it as published
         self._last, self._last_t = counters, now
 
     def _check_duplicates(self) -> None:
