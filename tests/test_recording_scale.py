@@ -386,3 +386,43 @@ def test_sigint_loses_nothing_of_a_100_muscle_recording(ros_domain, tmp_path) ->
     assert len(rec.messages["/muscle_states"]) == n_ticks
     assert "recording_dropped_ticks" not in log
     assert sys.platform  # (no timing asserted: the rate depends on the machine's load)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("mode", ["length", "mtu"])
+def test_one_muscle_states_encoded_with_scalars_are_the_bytes_of_the_array_path(mode) -> None:
+    """The one-muscle fast path of muscle_states / muscle_activity (recorded every tick)
+    gives exactly the bytes of the general path, through a reset."""
+    pytest.importorskip("rclpy")
+    from xbridge_ros.ros.muscle_io import MuscleStateOutputs
+    from xbridge_ros.ros.muscle_parameters import MUSCLE_PARAMETERS
+    from xbridge_ros.runtime.muscle_config import build_loop
+
+    class Node:  # what MuscleStateOutputs asks of its node
+        def create_publisher(self, *args, **kwargs):
+            return None
+
+    v = {k: s.default for k, s in MUSCLE_PARAMETERS.items()}
+    v.update(initial_activation=1.0, mode=mode, spindle_enabled=mode == "mtu",
+             cross_section_area_m2=1e-4)
+    loop = build_loop(v, sim_time=True)
+    fast = MuscleStateOutputs(Node(), loop, ["muscle"], None)
+    slow = MuscleStateOutputs(Node(), loop, ["muscle"], None)
+    slow._one = None
+    assert fast._one is not None
+    t0 = 10**9
+    loop.tick(lambda: t0)
+    topic, value, step = (("length_cmd", 1160.0, 1.0) if mode == "length"
+                          else ("mtu_length_cmd", 0.00100116, 1e-7))
+    velocities = []
+    for k in range(1, 40):
+        if k == 20:  # ~/reset: the next velocity is 0
+            fast.forget()
+            slow.forget()
+        loop.commands.set(topic, value + step * (k % 7))  # it moves: velocities not 0
+        res = loop.tick(lambda k=k: t0 + k * 2_000_000)
+        fast.publish(res.values)
+        slow.publish(res.values)
+        assert fast.encoded() == slow.encoded()
+        velocities.append(float(fast._states.arrays[1][0]))
+    assert sum(1 for x in velocities if x != 0.0) > 20

@@ -40,7 +40,7 @@ from std_msgs.msg import Float64MultiArray
 
 from ..recording.cdr import JointStateEncoder
 from ..runtime.commands import CommandRejected
-from ..runtime.loop import MuscleLoop, output_column
+from ..runtime.loop import MuscleLoop, SetOutputs, output_column
 from ..runtime.throttle import ThrottledReporter
 
 #: Array command topic -> the per-muscle command key it sets.
@@ -104,6 +104,17 @@ class MuscleStateOutputs:
                        for k, (d, m) in slots.items()}
         self._states = JointStateEncoder(list(labels), (n, n, n))
         self._activity = JointStateEncoder(names, (len(names), 0, 0))
+        # one muscle (its values a plain tuple): scalar reads and writes instead of arrays
+        # of one (a recording encodes both messages every tick; numpy's per-call cost was
+        # most of it), giving the same floats: (length indices, scale, force index,
+        # [(activity position, output index)])
+        self._one = None
+        if n == 1:
+            k = self._keys[0]
+            length_ix = ((k.index("fiber_length"), k.index("tendon_length")) if self._mtu.size
+                         else (k.index("hs_length"),))
+            self._one = (length_ix, float(self._scale[0]), k.index("force"),
+                         [(int(d[0]), k.index(key)) for key, (d, _m) in self._slots.items()])
         # the last two ticks' [outputs, stamp ns, muscles reset before it, lengths or None]:
         # the velocity is taken between them only when a state is published
         self._prev: list | None = None
@@ -138,6 +149,11 @@ class MuscleStateOutputs:
 
     def _lengths(self, entry: list) -> np.ndarray:
         """The SI lengths of a [values, t, reset, lengths] entry (computed once)."""
+        if entry[3] is None and self._one is not None \
+                and not isinstance(entry[0], SetOutputs):
+            v, (ix, scale, _f, _a) = entry[0][0], self._one
+            entry[3] = np.array([float(v[ix[0]]) + float(v[ix[1]]) if len(ix) == 2
+                                 else float(v[ix[0]]) * scale])
         if entry[3] is None:
             values, keys = entry[0], self._keys
             length = output_column(values, keys, "hs_length") * self._scale
@@ -160,6 +176,18 @@ class MuscleStateOutputs:
             return latest[4]
         values, t_ns, reset = latest[0], latest[1], latest[2]
         pos = self._lengths(latest)
+        one = self._one
+        if one is not None and not isinstance(values, SetOutputs):
+            p, v, f = self._states.arrays
+            p[0] = pos[0]
+            prev = self._prev
+            if prev is None or (dt := (t_ns - prev[1]) * 1e-9) <= 0 or reset:
+                v[0] = 0.0
+            else:
+                v[0] = (pos[0] - self._lengths(prev)[0]) / dt
+            f[0] = float(values[0][one[2]])
+            latest[4] = self._states.encode(t_ns)
+            return latest[4]
         if self._prev is None or (dt := (t_ns - self._prev[1]) * 1e-9) <= 0:
             vel = np.zeros(len(pos))
         else:
@@ -176,6 +204,12 @@ class MuscleStateOutputs:
             return latest[5]
         values, t_ns = latest[0], latest[1]
         out = self._activity.arrays[0]
+        if self._one is not None and not isinstance(values, SetOutputs):
+            v = values[0]
+            for dest, j in self._one[3]:
+                out[dest] = float(v[j])
+            latest[5] = self._activity.encode(t_ns)
+            return latest[5]
         for key, (dest, src) in self._slots.items():
             out[dest] = output_column(values, self._keys, key)[src]
         latest[5] = self._activity.encode(t_ns)
