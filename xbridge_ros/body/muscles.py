@@ -21,7 +21,8 @@ negative bridge force), ``fiber_length_m`` and ``ia_rate_spikes_per_s`` (spikes/
   differs.
 
 The muscle's parameters are defined in ONE place, ``config/models/hopper_muscle.yaml``
-(:func:`load_hopper_muscle`): the fitted ``skeletal_fast`` preset at its recommended step
+(:func:`load_hopper_muscle`): the fitted two-state ``skeletal_fast_2state`` preset (issue 15's
+``skeletal_fast``) at its recommended step
 of 0.1 ms (see that file and docs/hopping.md).
 """
 
@@ -164,6 +165,26 @@ def muscle_node_parameters(muscle: HopperMuscle, loop_dt_s: float,
             "mtu_length_cmd_max_m": 10.0 * muscle.rest_mtu_length_m,
             "spindle_enabled": True, "spindle_settle_s": float(muscle.spindle_settle_s),
             "length_cmd_max_nm": 10000.0, "executor": "events"}
+
+
+#: How body_node steps the muscle (its ``coupling``): the /clock lockstep or the
+#: co-simulation step (docs/cosim.md).
+COUPLINGS = ("clock", "cosim")
+
+
+def muscle_node_parameters_for(coupling: str, muscle: Any, loop_dt_s: float,
+                               params_file: Any) -> dict[str, Any]:
+    """The muscle_node parameters that run the hopper's muscle for ``coupling``: those of
+    :func:`xbridge_ros.body.muscles.muscle_node_parameters` (the /clock lockstep), and for
+    ``cosim`` without use_sim_time and with ``step_mode: cosim``."""
+    p = muscle_node_parameters(muscle, loop_dt_s, params_file)
+    if coupling == "cosim":
+        p["use_sim_time"] = False
+        p.pop("sim_time_anchor_s", None)  # the start request anchors the model time
+        p["step_mode"] = "cosim"
+    elif coupling != "clock":
+        raise ValueError(f"coupling={coupling!r} must be one of {', '.join(COUPLINGS)}")
+    return p
 
 
 def write_params_file(muscle: HopperMuscle, path: str | Path) -> Path:

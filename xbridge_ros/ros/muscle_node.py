@@ -77,11 +77,18 @@ from ..runtime.scheduler import TickRecord
 from ..runtime.throttle import ThrottledReporter
 from ..runtime.ticker import WallTicker
 from ..runtime.timed import TimedCommands
-from .muscle_io import ArrayCommands, MuscleStateOutputs, StampedCommands
+from .muscle_io import (
+    ArrayCommands,
+    MuscleStateOutputs,
+    StampedCommands,
+    entity_name_problem,
+    own_profile,
+)
 from .muscle_parameters import (
     EXECUTORS,
     MUSCLE_PARAMETERS,
     TICK_SOURCES,
+    blame_muscle,
     muscle_parameter_specs,
 )
 from .node_health import NodeHealth
@@ -159,6 +166,18 @@ class MuscleNode(Node):
                 self.destroy_node()
             raise
 
+    def create_publisher(self, msg_type: Any, topic: str, qos_profile: Any,
+                         **kwargs: Any) -> Any:
+        """rclpy's, each publisher with a QoS profile of its own (:func:`own_profile`: a
+        ``qos_overrides./force.publisher.*`` override must not reach the other topics)."""
+        return super().create_publisher(msg_type, topic, own_profile(qos_profile), **kwargs)
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Any,
+                            qos_profile: Any, **kwargs: Any) -> Any:
+        """rclpy's, each subscription with a QoS profile of its own (see create_publisher)."""
+        return super().create_subscription(msg_type, topic, callback,
+                                           own_profile(qos_profile), **kwargs)
+
     # ------------------------------------------------------------------ set-up
     def _setup(self) -> None:
         v = declare_parameters(self, PARAMETERS.values(), NodeStartupError)
@@ -192,6 +211,9 @@ class MuscleNode(Node):
         self.executor_kind = str(v["executor"])
         if self.executor_kind == "auto":
             self.executor_kind = "single_threaded" if sim else "events"
+        if v["step_mode"] not in ("tick", "cosim"):
+            raise NodeStartupError(f"parameter step_mode={v['step_mode']!r} must be one of "
+                                   f"tick, cosim")
         if v["tick_source"] not in TICK_SOURCES:
             raise NodeStartupError(f"parameter tick_source={v['tick_source']!r} must be one "
                                    f"of {', '.join(TICK_SOURCES)}")
@@ -216,13 +238,20 @@ class MuscleNode(Node):
         #: Command messages lost before the node took them (sequence gaps per publisher
         #: on the polled command topics), since start.
         self.lost_commands = 0
+        #: Those of them the ticks take from: all, or with several muscles those that a
+        #: publisher has matched (see :meth:`subscribe_command`).
+        self._polled_active: tuple[Any, ...] = ()
+        self._poll_on_match = False
         #: The exception that stopped the tick thread, or None.
         self.tick_error: BaseException | None = None
         try:
             self._loop = build_loop(v, sim_time=sim, muscles=per_muscle)
         except MuscleConfigError as exc:
-            raise NodeStartupError(str(exc)) from None
+            raise NodeStartupError(blame_muscle(str(exc), v, per_muscle, sim_time=sim)) \
+                from None
         loop = self._loop
+        if why := entity_name_problem(self, loop.muscles):  # one line, not rclpy's traceback
+            raise NodeStartupError(why)
         if sim and float(v["sim_time_anchor_s"]) > 0.0:
             # a lockstep simulator's anchor: the first /clock after it runs its steps
             loop.scheduler.anchor_at(round(float(v["sim_time_anchor_s"]) * 1e9))
@@ -262,6 +291,7 @@ class MuscleNode(Node):
         # overrides; several: under each muscle's name, with the node's QoS parameters
         # (thousands of override parameters would slow the start-up).
         single = len(loop.muscles) == 1 and not loop.muscles[0].name
+        self._poll_on_match = not single
         overrides = QoSOverridingOptions.with_default_policies() if single else None
         cmd_overrides = QoSOverridingOptions.with_default_policies() if single else None
         #: per muscle: output key -> (publisher, message), in the muscle's output order
@@ -338,6 +368,11 @@ class MuscleNode(Node):
             self._start_timer = self.create_timer(0.001, self._start_ticking)
         else:
             self._timer = self.create_timer(period_ns * 1e-9, self._on_timer_locked)
+        #: The co-simulation service (``step_mode`` cosim: no ticks; each request runs
+        #: one tick to its stamp, :mod:`xbridge_ros.ros.cosim`), else None.
+        self.cosim = None
+        if v["step_mode"] == "cosim":
+            self._setup_cosim(v)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._locked(self._apply_parameters))
 
@@ -347,6 +382,7 @@ class MuscleNode(Node):
             outputs={key: self.resolve_topic_name(key) for key in self._record_keys}
             if per_muscle else {}, locked=self._locked)
         if v["record_path"]:
+            STARTUP_STOP.disarm()  # from here on a stop closes the recording (main)
             try:
                 self._recording.start(v["record_path"])
             except RecordingError as exc:
@@ -366,6 +402,31 @@ class MuscleNode(Node):
             f"{v['params_file'] or 'preset ' + v['preset']}, L={self._initial_length} nm, "
             f"commands {', '.join(loop.command_keys)}, force in {force_unit}, "
             f"sim time {'on' if sim else 'off'}")
+
+    def _setup_cosim(self, v: dict[str, Any]) -> None:
+        """step_mode cosim: the tick thread never starts; requests drive the steps."""
+        from .cosim import CosimService
+
+        if self.use_sim_time:
+            raise NodeStartupError("step_mode cosim takes the model time from the requests' "
+                                   "stamps: run it without use_sim_time")
+        if self._start_timer is not None:
+            self.destroy_timer(self._start_timer)
+            self._start_timer = None
+        loop = self._loop
+        self.cosim = CosimService(self, loop, [m.name or self.get_name() for m in loop.muscles],
+                                  int(v["max_catchup_steps"]))
+        # command log times (recording) on the model time, as the ticks' records
+        self._now_ns = lambda: loop.scheduler.model_time_ns or 0
+
+    @property
+    def recording_commands(self) -> bool:
+        """Whether recorders are attached (received commands are then logged)."""
+        return bool(self._recorders)
+
+    def forget_outputs(self) -> None:
+        """After a reset by the co-simulation start: the next velocities are 0."""
+        self._state_out.forget()
 
     # -------------------------------------------------------------- recording
     def add_recorder(self, recorder: MuscleRecorder) -> None:
@@ -471,14 +532,27 @@ class MuscleNode(Node):
         reliable publisher then delivers to both, which holding a value tolerates).
         ``raw``: the callback takes the message's CDR bytes (no message object).
         ``polled``: no executor takes its messages; each tick does (:meth:`take_commands`)
-        and calls ``callback`` once with the list of them, in arrival order."""
+        and calls ``callback`` once with the list of them, in arrival order. With several
+        muscles a polled subscription is taken from only once a publisher has matched it
+        (its matched event; a take costs ~5 us, and a limb's thousands of per-muscle
+        command topics mostly have no publisher: polling all of them held 1000 muscles
+        to 27-41 Hz); a message of a new publisher that arrives before the event is
+        handled waits in the queue for the first tick after it."""
         twin: list[Any] = []
+        on_match = polled and self._poll_on_match
+        mine: list[Any] = []
 
         def create(profile: Any, **kw: Any) -> Any:
             sub = self.create_subscription(msg_type, topic, callback, profile, raw=raw, **kw)
             if polled:
-                self._poll(sub)
+                # (a twin exists because a publisher does: taken from at once)
+                self._poll(sub, active=not (on_match and not mine))
+            mine.append(sub)
             return sub
+
+        def matched(info: Any) -> None:
+            if info.current_count > 0 and mine:
+                self._activate(mine[0])
 
         def incompatible(info: Any) -> None:
             if twin or info.last_policy_kind != QoSPolicyKind.RELIABILITY:
@@ -491,17 +565,28 @@ class MuscleNode(Node):
                 f"a best-effort publisher on {self.resolve_topic_name(topic)} cannot reach "
                 f"the reliable command subscription; added a best-effort one for it")
 
-        events = SubscriptionEventCallbacks(incompatible_qos=incompatible) \
-            if qos.reliability == ReliabilityPolicy.RELIABLE else None
+        reliable = qos.reliability == ReliabilityPolicy.RELIABLE
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=incompatible if reliable else None,
+            matched=matched if on_match else None) if reliable or on_match else None
         return create(qos, qos_overriding_options=overrides, event_callbacks=events)
 
-    def _poll(self, sub: Any) -> None:
+    def _poll(self, sub: Any, active: bool = True) -> None:
         """Take ``sub`` away from the executors (they list a node's ``_subscriptions``;
-        rclpy has no public polled subscription): the ticks take its messages. Called
-        before the node is spun, or from an executor callback (the executor lists the
-        entities again only after it returns). Its event handlers stay with the node."""
+        rclpy has no public polled subscription): the ticks take its messages (``active``:
+        from now on, else from :meth:`_activate`). Called before the node is spun, or from
+        an executor callback (the executor lists the entities again only after it
+        returns). Its event handlers stay with the node."""
         self._subscriptions.remove(sub)
         self._polled.append(sub)
+        if active:
+            self._activate(sub)
+
+    def _activate(self, sub: Any) -> None:
+        """The ticks take from the polled ``sub`` from the next one on (idempotent)."""
+        with self._lock:  # a new tuple: a tick iterates the one it read
+            if sub not in self._polled_active:
+                self._polled_active = (*self._polled_active, sub)
 
     @property
     def polled_subscriptions(self) -> tuple[Any, ...]:
@@ -519,7 +604,7 @@ class MuscleNode(Node):
         n = 0
         last = self._last_seq
         with self._lock:  # the ticks hold it already (re-entrant)
-            for sub in self._polled:
+            for sub in self._polled_active:
                 take, typ, got, sid = sub.handle.take_message, sub.msg_type, [], id(sub)
                 with sub.handle:
                     while (m := take(typ, True)) is not None:
@@ -605,14 +690,22 @@ class MuscleNode(Node):
         if self._last_tick_mono is not None:
             self._tick_intervals_ns.append(t_mono - self._last_tick_mono)
         self._last_tick_mono = t_mono
-        self.take_commands()
+        if self.run_tick(self._now_ns).steps:
+            self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
+
+    def run_tick(self, clock_ns: Any, take: bool = True) -> Any:
+        """One tick on the clock ``clock_ns`` (under the lock): take the commands (unless
+        ``take`` is false: the co-simulation step's commands come in its request only),
+        run the steps due, hand the records to the recorders, publish; the TickResult."""
+        if take:
+            self.take_commands()
         recorders = self._recorders
-        res = self._loop.tick(self._now_ns, bool(recorders))
+        res = self._loop.tick(clock_ns, bool(recorders))
         plan = res.plan
         if plan.jumped_back or plan.skipped or res.unconverged or res.error:
             self._report(res)
         if not res.steps:
-            return
+            return res
         if recorders:
             self.flush_command_log()
             for rec in res.records:
@@ -620,7 +713,7 @@ class MuscleNode(Node):
                     r.on_tick_applied(rec)
         self._publish(res.now_ns, res.values)
         self.last_outputs = res.values
-        self._tick_work_ns.append(time.perf_counter_ns() - t_mono)
+        return res
 
     def _report(self, res: Any) -> None:
         """Throttled warnings about a tick: clock jumps, skipped steps, solver, model."""
@@ -935,6 +1028,7 @@ class MuscleNode(Node):
             with self._lock:  # back to the node, which destroys them and their event handlers
                 self._subscriptions.extend(polled)
                 polled.clear()
+                self._polled_active = ()
         super().destroy_node()
 
     def close(self) -> None:
@@ -966,6 +1060,9 @@ class MuscleNode(Node):
                 self._lock.release()
         print(f"[muscle_node] {self.get_fully_qualified_name()} {self.summary()}",
               file=sys.stderr, flush=True)
+        if self.cosim is not None:
+            print(f"[muscle_node] {self.get_fully_qualified_name()} {self.cosim.summary()}",
+                  file=sys.stderr, flush=True)
 
 
 #: Longest time the spin loop blocks without checking its stop conditions, s (steady
@@ -978,6 +1075,45 @@ STOP_POLL_S = 1.0
 CLOSE_TIMEOUT_S = 2.0
 #: The muscle_node process's GIL switch interval, s (Python's default is 0.005).
 SWITCH_INTERVAL_S = 0.0001
+
+
+class _StartupStop:
+    """SIGINT/SIGTERM while :func:`main` builds the node: the process ends at once.
+
+    Building a node of 1000 muscles takes tens of seconds (thousands of DDS entities) and
+    destroying it as long; the process's own handlers only set a flag, so a Ctrl-C meant
+    waiting for both. While armed (from the start of the build until a recording is about
+    to be opened: nothing is then open that a stop must close) a signal prints
+    ``stopped during start-up`` and exits with status 0 without tearing DDS down, as a
+    start-up error does. Disarmed, the handlers before it are back in charge (the flag).
+    """
+
+    def __init__(self) -> None:
+        self._previous: dict[int, Any] = {}
+
+    def arm(self) -> None:
+        import signal
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._on_signal)
+
+    def disarm(self) -> None:
+        """Give the signals back to the handlers before :meth:`arm` (idempotent)."""
+        import signal
+
+        previous, self._previous = self._previous, {}
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        from . import entry_points
+
+        print("[muscle_node] stopped during start-up", file=sys.stderr)
+        entry_points.exit_now(0)
+
+
+#: Armed by :func:`main` while the node is built (a no-op in other processes).
+STARTUP_STOP = _StartupStop()
 
 
 def make_executor(kind: str = "single_threaded") -> Any:
@@ -1021,7 +1157,14 @@ def main(args: list[str] | None = None) -> int:
     # command flood: switch threads every 0.1 ms instead of Python's default 5 ms (at
     # 20 000 commands/s: 0.83-0.94 kHz of ticks, against 0.38-0.79 kHz with 0.5 or 5 ms)
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    return run_node("muscle_node", lambda: MuscleNode(destroy_on_error=False),
+    def build() -> MuscleNode:
+        STARTUP_STOP.arm()
+        try:
+            return MuscleNode(destroy_on_error=False)
+        finally:
+            STARTUP_STOP.disarm()
+
+    return run_node("muscle_node", build,
                     (NodeStartupError,), args=args,
                     keep_spinning=lambda node: node.tick_error is None,
                     after_spin=after_spin,
