@@ -146,7 +146,10 @@ def test_in_process_recording_rosbags_and_bit_identical_replay(ros_context, spin
         states = [v for tp, _, v in msgs if tp == "/arm/muscle_states"]
         tension = [v for tp, _, v in msgs if tp == "/arm/tension"]
         assert [list(m.name) for m in states[:1]] == [["muscle"]]
-        assert [float(m.effort[0]) for m in states] == tension
+        areas = [row[5] for tp, _, row in msgs if tp == "/arm/muscle/applied"]
+        from xbridge_ros.runtime.modes import effort_scale  # effort in N (REP 103)
+        assert [float(m.effort[0]) for m in states] == [
+            f * float(effort_scale(a)) for f, a in zip(tension, areas)]
         applied = [v for tp, _, v in msgs if tp == "/arm/muscle/applied"]
         assert all(row[1] == 10.0 for row in applied)  # 10 ms ticks of 1 ms steps
         rec = read_recording(path)
