@@ -56,8 +56,9 @@ def test_a_qos_override_changes_its_topic_only(ros_context) -> None:
         assert _qos_of(node, "/muscle_states", "publisher") == (rel, 5)
         # subscriptions: the polled per-muscle commands and the executor's ones
         assert _qos_of(node, "/activation", "subscription")[0] == best
-        for topic in ("/length_cmd", "/activations", "/muscle_commands"):
-            assert _qos_of(node, topic, "subscription") == (rel, 10), topic
+        for topic in ("/length_cmd", "/activations", "/muscle_commands"):  # (their depth:
+            # qos_command_depth, default 1000: a 1 s stall of a 1 kHz stream)
+            assert _qos_of(node, topic, "subscription") == (rel, 1000), topic
     finally:
         node.close()
         node.destroy_node()
