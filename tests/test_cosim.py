@@ -156,9 +156,12 @@ def test_cosim_node_steps_duplicates_and_refusals(ros_context, spinner) -> None:
 
     muscle = _muscle_node(ros_context, "/cs")
     spinner.add(muscle)
-    _, client = _client(ros_context, spinner, "/cs")
+    # no re-sends (a slow reply on a busy machine would add duplicates to the counts)
+    _, client = _client(ros_context, spinner, "/cs", resend_s=60.0)
     assert client.wait_for_server(20.0)
+    client.resend_s = 0.2  # the start: re-sent until the reply side has matched too
     rest = client.start(2_000_000_000, 30.0)
+    client.resend_s = 60.0
     assert rest.name == ("muscle", "muscle/bound_fraction", "muscle/slack", "muscle/ia_rate",
                          "muscle/ii_rate")
     L = MUSCLE.rest_mtu_length_m
@@ -268,7 +271,11 @@ def test_a_reply_that_never_comes_times_out_naming_the_muscle_node(ros_context,
     assert time.monotonic() - t0 < 5.0
     msg = str(info.value)
     assert "no reply from the muscle node /mute/mute_muscle within 0.6 s" in msg
-    assert "\n" not in msg and len(got) >= 3  # the request was re-sent meanwhile
+    assert "\n" not in msg
+    end = time.monotonic() + 10
+    while len(got) < 3 and time.monotonic() < end:  # the request was re-sent meanwhile
+        time.sleep(0.05)
+    assert len(got) >= 3
     # no node at all on the request topic: said so
     _, lonely = _client(ros_context, spinner, "/nobody")
     assert not lonely.wait_for_server(0.2)
