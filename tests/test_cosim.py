@@ -162,6 +162,7 @@ def test_cosim_node_steps_duplicates_and_refusals(ros_context, spinner) -> None:
     client.resend_s = 0.2  # the start: re-sent until the reply side has matched too
     rest = client.start(2_000_000_000, 30.0)
     client.resend_s = 60.0
+    dup0 = muscle.cosim.session.counts["duplicate"]  # re-sent starts, if any
     assert rest.name == ("muscle", "muscle/bound_fraction", "muscle/slack", "muscle/ia_rate",
                          "muscle/ii_rate")
     L = MUSCLE.rest_mtu_length_m
@@ -184,7 +185,7 @@ def test_cosim_node_steps_duplicates_and_refusals(ros_context, spinner) -> None:
     assert (again.stamp_ns, again.position, again.effort[0]) == (r.stamp_ns, r.position,
                                                                 r.effort[0])
     assert muscle.loop.scheduler.steps_total == steps
-    assert muscle.cosim.session.counts["duplicate"] == 1
+    assert muscle.cosim.session.counts["duplicate"] == dup0 + 1
     for stamp, cmd, why in [
             (t - 1_000_000, {"activation": 0.1}, "before the model time"),
             (t + 150_000, {"activation": 0.1}, "not a whole number"),
@@ -199,7 +200,7 @@ def test_cosim_node_steps_duplicates_and_refusals(ros_context, spinner) -> None:
     # the session goes on after refusals
     r = client.step(t + 1_000_000, {"activation": 0.2, "mtu_length_cmd": L}, 5.0)
     assert r.stamp_ns == t + 1_000_000
-    assert "cosim: starts=1 steps=21 duplicates=1 refused=5" in muscle.cosim.summary()
+    assert f"cosim: starts=1 steps=21 duplicates={dup0 + 1} refused=5" in muscle.cosim.summary()
 
 
 @pytest.mark.ros
