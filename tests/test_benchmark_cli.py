@@ -14,7 +14,8 @@ from xbridge_ros.benchmark.run import EXPERIMENTS
 from xbridge_ros.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
-PARAMS = ROOT / "config" / "fits" / "skeletal_fast_params.yaml"
+# the two-state fast preset (issue 24 refitted skeletal_fast with titin and the OFF state)
+PARAMS = ROOT / "config" / "fits" / "skeletal_fast_2state_params.yaml"
 
 
 def one_line_error(capsys, argv: list[str], match: str) -> str:
@@ -27,14 +28,14 @@ def one_line_error(capsys, argv: list[str], match: str) -> str:
 
 def test_quick_run_of_every_experiment_and_model(tmp_path, capsys):
     out = tmp_path / "bench"
-    models = ["thesis", "skeletal_fast", "hill", "mujoco", str(PARAMS)]
+    models = ["thesis", "skeletal_fast_2state", "hill", "mujoco", str(PARAMS)]
     argv = ["benchmark", "--quick", "--out", str(out)]
     for m in models:
         argv += ["--model", m]
     assert main(argv) == 0
     summary = json.loads((out / "benchmark_summary.json").read_text())
     assert set(summary["experiments"]) == set(EXPERIMENTS)
-    names = ["thesis", "skeletal_fast", "hill", "mujoco", "skeletal_fast_params"]
+    names = ["thesis", "skeletal_fast_2state", "hill", "mujoco", "skeletal_fast_2state_params"]
     assert list(summary["models"]) == names
     for exp, e in summary["experiments"].items():
         for m in names:
@@ -42,22 +43,22 @@ def test_quick_run_of_every_experiment_and_model(tmp_path, capsys):
             assert scores, (exp, m)
             assert {s["split"] for s in scores.values()} <= {"fit", "validation"}
             assert e["models"][m]["cost"]["model_steps"] > 0
-    cells = summary["experiments"]["kirsch1994"]["models"]["skeletal_fast"]["cells"]
+    cells = summary["experiments"]["kirsch1994"]["models"]["skeletal_fast_2state"]["cells"]
     for key in ("amplitude_mm", "bandwidth_hz", "force_N", "K_N_per_mm", "B_N_s_per_mm",
                 "vaf", "data_K_N_per_mm", "data_B_N_s_per_mm", "split"):
         assert all(key in c for c in cells)
     # the params file of the preset scores as the preset
     k = summary["experiments"]["kirsch1994"]["models"]
-    assert k["skeletal_fast_params"]["cells"][0]["K_N_per_mm"] == pytest.approx(
-        k["skeletal_fast"]["cells"][0]["K_N_per_mm"], rel=1e-6)
+    assert k["skeletal_fast_2state_params"]["cells"][0]["K_N_per_mm"] == pytest.approx(
+        k["skeletal_fast_2state"]["cells"][0]["K_N_per_mm"], rel=1e-6)
     # known results: no titin, no residual force enhancement; Hill no stiffness
     hl = summary["experiments"]["herzog_leonard2002"]["models"]
-    for m in ("thesis", "skeletal_fast", "hill", "mujoco"):
+    for m in ("thesis", "skeletal_fast_2state", "hill", "mujoco"):
         assert abs(hl[m]["speeds"][0]["rfe_N"]) < 1.0
     md = (out / "benchmark.md").read_text()
     for exp in EXPERIMENTS:
         assert f"## {exp}" in md
-    assert "| score | split | thesis | skeletal_fast | hill | mujoco |" in md
+    assert "| score | split | thesis | skeletal_fast_2state | hill | mujoco |" in md
     assert "**" in md
     for f in summary["files"].values():
         assert (out / f).is_file()
@@ -71,7 +72,7 @@ def test_list(capsys):
     out = capsys.readouterr().out
     for exp in EXPERIMENTS:
         assert exp in out
-    assert "hill" in out and "mujoco" in out and "skeletal_fast" in out
+    assert "hill" in out and "mujoco" in out and "skeletal_fast_2state" in out
 
 
 def test_unknown_experiment(capsys, tmp_path):
@@ -149,8 +150,8 @@ def test_spreading_over_a_client_gives_the_same_scores():
     models = ["hill", str(PARAMS)]
     a = run_benchmark(["force_length"], models, quick=True)
     b = run_benchmark(["force_length"], models, quick=True, client=_InlineClient())
-    for m in ("hill", "skeletal_fast_params"):
+    for m in ("hill", "skeletal_fast_2state_params"):
         sa = a["experiments"]["force_length"]["models"][m]["scores"]
         sb = b["experiments"]["force_length"]["models"][m]["scores"]
         assert {k: v["value"] for k, v in sa.items()} == {k: v["value"] for k, v in sb.items()}
-    assert list(b["models"]) == ["hill", "skeletal_fast_params"]
+    assert list(b["models"]) == ["hill", "skeletal_fast_2state_params"]

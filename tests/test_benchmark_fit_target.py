@@ -14,7 +14,7 @@ from xbridge_ros.fitting.spec import spec_from_dict
 
 def spec(target: dict, dt_s: float = 1e-4):
     return spec_from_dict({
-        "name": "t", "base": {"preset": "skeletal_fast"}, "dt_s": dt_s,
+        "name": "t", "base": {"preset": "skeletal_fast_2state"}, "dt_s": dt_s,
         "parameters": {"attach_rate_per_s": {"start": 106.1415985968332, "min": 50,
                                              "max": 300, "log": True}},
         "targets": [target]})
@@ -60,7 +60,7 @@ def test_residuals_agree_with_the_benchmark():
     s = spec({"kind": "benchmark", "experiment": "kirsch1994", "cells": [[0.8, 35, 5.0]]})
     R = Objective(s).residuals_chunk(np.atleast_2d(s.start_internal))[0]
     ratio = np.exp(R / np.sqrt(1 / 2))  # residual = sqrt(weight / m) log(ratio)
-    cell = [c for c in kirsch.run(resolve_model("skeletal_fast"), quick=True)["cells"]
+    cell = [c for c in kirsch.run(resolve_model("skeletal_fast_2state"), quick=True)["cells"]
             if (c["amplitude_mm"], c["bandwidth_hz"]) == (0.8, 35.0)][0]
     assert ratio[0] == pytest.approx(cell["K_over_data"], rel=0.03)
     assert ratio[1] == pytest.approx(cell["B_over_data"], rel=0.05)

@@ -139,7 +139,7 @@ def test_hill_has_next_to_no_stiffness():
 
 
 def test_scores_split_fit_and_validation():
-    r = kirsch.run(resolve_model("skeletal_fast"), quick=True)
+    r = kirsch.run(resolve_model("skeletal_fast_2state"), quick=True)
     splits = {(c["amplitude_mm"], c["bandwidth_hz"]): c["split"] for c in r["cells"]}
     assert splits[(0.8, 35.0)] == "fit" and splits[(1.6, 15.0)] == "validation"
     assert {s["split"] for s in r["scores"].values()} == {"fit", "validation"}

@@ -12,7 +12,7 @@ from xbridge_ros.benchmark.muscle import CAT_SOLEUS
 from xbridge_ros.benchmark.run import run_experiment
 
 
-@pytest.mark.parametrize("name", ["thesis", "skeletal_fast", "hill", "mujoco"])
+@pytest.mark.parametrize("name", ["thesis", "skeletal_fast_2state", "hill", "mujoco"])
 def test_every_model_is_the_soleus_at_full_activation(name):
     m = resolve_model(name)
     F = isometric_force_N(m, 1.0)
@@ -32,7 +32,7 @@ def test_hill_scalar_and_array_forces_agree():
     assert np.allclose(vec, sca, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("name", ["thesis", "skeletal_fast", "hill"])
+@pytest.mark.parametrize("name", ["thesis", "skeletal_fast_2state", "hill"])
 def test_elastic_tendon_takes_up_part_of_the_path(name):
     """With the elastic tendon the active fibre is shorter than with the rigid one, by
     the tendon's stretch, and the force is the tendon's at that stretch."""
