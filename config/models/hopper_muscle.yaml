@@ -2,7 +2,7 @@
 # Read by xbridge_ros.body.muscles.load_hopper_muscle() and, as params_file, by muscle_node
 # (which reads the 'params' key: HalfSarcomereParams fields, may name a preset).
 #
-# The fitted fast preset 'skeletal_fast' (issue 15, docs/fitting.md: fitted to the
+# The fitted fast two-state preset (issue 15, named 'skeletal_fast' until issue 24; docs/fitting.md: fitted to the
 # De Groote-Fregly 2016 force-length and force-velocity curves, Vmax 10 L0/s), run at its
 # recommended step of 0.1 ms. At that step: isometric stress 1.618e5 N m^-2 at L0 and
 # activation 1; the fastest 20 ms shortening ramp that keeps 1 % of that force is about

@@ -16,7 +16,7 @@ One concern per module:
 Quick use::
 
     from xbridge_ros.fitting import load_spec, fit
-    report = fit(load_spec("config/fits/skeletal_fast.yaml"), "out/")
+    report = fit(load_spec("config/fits/skeletal_fast_2state.yaml"), "out/")
 """
 
 from .errors import FitError
