@@ -1,8 +1,9 @@
 """Benchmark of ``xbridge fit`` (a script, not a test).
 
 Times, in this process, the global stage (differential evolution, every generation's
-population run as batches) of the ``skeletal_fast`` fit spec (config/fits/skeletal_fast.yaml)
-with a reduced iteration count:
+population run as batches) of the ``skeletal_fast_2state`` fit spec
+(config/fits/skeletal_fast_2state.yaml; issue 15's skeletal_fast) with a reduced iteration
+count:
 
 * in process (one core: each chunk of the population one HalfSarcomereBatch, in turn);
 * on a Dask ``LocalCluster`` of 2 worker processes (the same chunks as tasks; the cluster's
@@ -41,7 +42,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--generations", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--spec", default=str(ROOT / "config" / "fits" / "skeletal_fast.yaml"))
+    ap.add_argument("--spec", default=str(ROOT / "config" / "fits" / "skeletal_fast_2state.yaml"))
     args = ap.parse_args()
     spec = load_spec(args.spec)
     spec = dataclasses.replace(spec, global_options=dataclasses.replace(
