@@ -92,6 +92,7 @@ def test_off_relaxation_is_exact_for_any_dt(backend):
         T = int(round(1.0 / dt))
         hs.run(dt, np.zeros(T), np.full(T, 1160.0))
         assert hs.get_state()["f_off"][0] == pytest.approx(exact, rel=1e-12)
+        assert hs.off_fraction == hs.get_state()["f_off"][0]
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

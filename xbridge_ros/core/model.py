@@ -568,6 +568,16 @@ class HalfSarcomere:
         return self._batch.time_s
 
     @property
+    def off_fraction(self) -> float:
+        """f_off, the fraction of heads in the myosin OFF state (docs/model.md; 0 when off)."""
+        return float(self._batch.off_fraction[0])
+
+    @property
+    def titin_anchor_nm(self) -> float:
+        """The active-titin anchor length L_t, nm (docs/model.md)."""
+        return float(self._batch.titin_anchor_nm[0])
+
+    @property
     def last(self) -> StepResult:
         """Outputs of the last step (or of the rest state)."""
         return self._batch.last.cell(0)
