@@ -22,7 +22,8 @@ from xbridge_ros.core.rates import rates_per_s, strain_grid_nm
 BACKENDS = ["numpy"] + (["numba"] if numba_available() else [])
 NEW_KEYS = ("detach_cliff_x_nm", "detach_cliff_per_s", "off_state", "k_to_off_per_s",
             "k_to_on_per_s", "off_k_force", "off_force_ref_N_per_m2", "off_park_fraction",
-            "off_park_x_nm", "initial_off_fraction", "titin_k_active_N_per_m2_per_nm",
+            "off_park_x_nm", "off_park_short_fraction", "off_park_short_x_nm",
+            "initial_off_fraction", "titin_k_active_N_per_m2_per_nm",
             "titin_tau_passive_s", "titin_tau_active_s")
 #: the prototype OFF set of MODEL_SPEC "Beyond two states" and a titin element
 PROTO = dict(off_state=True, k_to_off_per_s=0.024, k_to_on_per_s=0.62, off_k_force=0.38,
@@ -109,6 +110,30 @@ def test_parking_is_exactly_the_detachment_from_the_parking_bins(backend):
     _, g = rates_per_s(p)
     park = strain_grid_nm(p) >= 1.0
     expected = off0 + 0.6 * float(np.sum(n0[park] * -np.expm1(-g[park] * 0.3)))
+    assert hs.get_state()["f_off"][0] == pytest.approx(expected, rel=1e-9, abs=1e-15)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_shortening_side_parking_is_exactly_the_detachment_below_its_threshold(backend):
+    """The switch of MODEL_SPEC (off by default): heads detached from x <= its threshold
+    park with its fraction; with attachment off after a release, exactly."""
+    p = preset("thesis").replace(off_state=True, off_park_fraction=0.0,
+                                 off_park_short_fraction=0.7, off_park_short_x_nm=-2.0)
+    assert preset("thesis").off_park_short_fraction == 0.0
+    hs = HalfSarcomere(p, backend=backend)
+    hs.run(1e-3, np.ones(400), np.full(400, 1160.0))
+    hs.run(1e-3, np.ones(500), 1160.0 - 0.01 * np.arange(1, 501))  # 5 nm at 10 nm/s
+    st_ = hs.get_state()
+    st_["f_off"] = np.zeros(1)  # (nothing returns from OFF here: start the ledger at 0)
+    hs.set_state(st_)
+    n0 = hs.bound_distribution
+    off0 = 0.0
+    L = hs.hs_length_nm
+    assert L == 1155.0  # not slack: no shift below
+    hs.run(1e-3, np.zeros(200), np.full(200, L))
+    _, g = rates_per_s(p)
+    short = strain_grid_nm(p) <= -2.0
+    expected = off0 + 0.7 * float(np.sum(n0[short] * -np.expm1(-g[short] * 0.2)))
     assert hs.get_state()["f_off"][0] == pytest.approx(expected, rel=1e-9, abs=1e-15)
 
 
@@ -212,6 +237,7 @@ def test_cliff_rate_set():
 @pytest.mark.parametrize("name, value", [
     ("k_to_off_per_s", -1.0), ("k_to_on_per_s", -0.1), ("off_k_force", -2.0),
     ("off_park_fraction", 1.5), ("off_park_fraction", -0.1), ("initial_off_fraction", 2.0),
+    ("off_park_short_fraction", -0.5),
     ("titin_k_active_N_per_m2_per_nm", -5.0), ("titin_tau_active_s", 0.0),
     ("off_force_ref_N_per_m2", 0.0), ("detach_cliff_per_s", -1.0), ("off_state", 1),
 ])

@@ -118,6 +118,15 @@ class CellConstants:
         self.titin_tau_p = arr("titin_tau_passive_s")
         self.titin_tau_a = arr("titin_tau_active_s")
         self.park_attach_sum = _rowdot(self.f, self.park_mask)  # sum f over the parking bins
+        # shortening-side parking: bins with x <= off_park_short_x_nm (0 bins where off)
+        self.park_short_fraction = on * arr("off_park_short_fraction")
+        self.park_short_bins = np.array([int(np.searchsorted(self.x_nm, p.off_park_short_x_nm
+                                                             + 1e-9, side="right"))
+                                         for p in ps])
+        self.park_short_mask = (np.arange(self.x_nm.size)[None, :]
+                                < self.park_short_bins[:, None]).astype(np.float64)
+        self.park_short_attach_sum = _rowdot(self.f, self.park_short_mask)
+        self.any_park_short = bool(np.any(self.park_short_fraction > 0))
         self._kinetics_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def overlap(self, length_nm: np.ndarray | float) -> np.ndarray:
@@ -171,7 +180,11 @@ class CellConstants:
         f_inf = np.where(b > 0, self.k_to_off * (1.0 - fb0) / safe, f_off)
         relaxed = f_inf + (f_off - f_inf) * np.exp(-b * dt)
         parked = _rowdot(n0 - n1, self.park_mask) + A * (dt * self.park_attach_sum)
-        return relaxed + self.park_fraction * parked
+        out = relaxed + self.park_fraction * parked
+        if self.any_park_short:  # shortening-side parking, a switch off by default
+            short = _rowdot(n0 - n1, self.park_short_mask) + A * (dt * self.park_short_attach_sum)
+            out = out + self.park_short_fraction * short
+        return out
 
     def kinetics(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(exp(-g dt), f/g (1 - exp(-g dt))) for a validated dt (s), cached; a dt too

@@ -57,6 +57,7 @@ from .numerics import (  # noqa: E402, F401  (re-exported: the model reads them 
     P_DX,
     P_FALLOFF,
     P_FPARK,
+    P_FPARKS,
     P_FTOL,
     P_IPARK,
     P_K,
@@ -69,10 +70,12 @@ from .numerics import (  # noqa: E402, F401  (re-exported: the model reads them 
     P_MAXOV,
     P_MINFB,
     P_MINL,
+    P_NSHORT,
     P_OFF,
     P_OFFSET,
     P_PCODE,
     P_PHI,
+    P_PHIS,
     P_SHORTONLY,
     P_SIGMA,
     P_TAUA,
@@ -554,16 +557,19 @@ def _off_step(c, foff, fb0, F0, src, kin, A):
     if b > 0.0:
         f_inf = c[P_KTOFF] * (1.0 - fb0) / b
         foff = f_inf + (foff - f_inf) * math.exp(-b * c[P_DT])
-    if c[P_PHI] == 0.0:
-        return foff
-    return foff + c[P_PHI] * (_sum_diff_from(src, kin, int(c[P_IPARK])) + A * c[P_FPARK])
+    if c[P_PHI] != 0.0:
+        foff = foff + c[P_PHI] * (_sum_diff(src, kin, int(c[P_IPARK]), src.size)
+                                  + A * c[P_FPARK])
+    if c[P_PHIS] != 0.0:  # shortening-side parking, a switch off by default
+        foff = foff + c[P_PHIS] * (_sum_diff(src, kin, 0, int(c[P_NSHORT]))
+                                   + A * c[P_FPARKS])
+    return foff
 
 
 @_inline
-def _sum_diff_from(a, b, lo):
-    """sum over j >= lo of a[j] - b[j], in eight partial sums (as _sum)."""
-    nb = a.size
-    m0 = nb - lo if nb > lo else 0
+def _sum_diff(a, b, lo, hi):
+    """sum over lo <= j < hi of a[j] - b[j], in eight partial sums (as _sum)."""
+    m0 = hi - lo if hi > lo else 0
     m = m0 - m0 % 8
     r0 = r1 = r2 = r3 = r4 = r5 = r6 = r7 = 0.0
     for j in range(lo, lo + m, 8):
@@ -766,7 +772,7 @@ def _frozen():
             P_SIGMA, P_LSCALE, P_OFFSET, P_DX, P_FTOL, P_MINFB, P_DT, P_SHORTONLY, C_XV, S_N,
             S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT,
             P_OFF, P_KTOFF, P_KTON, P_KFR, P_PHI, P_IPARK, P_FPARK, P_TKA, P_TAUP, P_TAUA,
-            S_OFF, S_LT)
+            S_OFF, S_LT, P_PHIS, P_NSHORT, P_FPARKS)
 
 
 def _code_digest(fn) -> int:

@@ -45,6 +45,9 @@ P_SHORTONLY = 17  # slack_only_when_shortened (1.0 / 0.0)
 # tau_active (s)
 P_OFF, P_KTOFF, P_KTON, P_KFR, P_PHI, P_IPARK, P_FPARK = 18, 19, 20, 21, 22, 23, 24
 P_TKA, P_TAUP, P_TAUA = 25, 26, 27
+# shortening-side parking (docs/model.md): its fraction (0: off), the number of bins with
+# x <= off_park_short_x_nm (as a float), dt * sum of f over them
+P_PHIS, P_NSHORT, P_FPARKS = 28, 29, 30
 #: where x + x_ps starts in a constants row (then decay, then gain, nb values each)
 C_XV = 32  # (a multiple of 8: the per-bin arrays start 64-byte aligned in a row)
 #: where n starts in a state row; before it: L, L_cmd, f_act, sum n, sum n (x + x_ps),
@@ -82,6 +85,7 @@ def constant_columns(cells) -> dict[int, np.ndarray]:
         P_KTON: cells.k_to_on, P_KFR: cells.k_force_rel, P_PHI: cells.park_fraction,
         P_IPARK: cells.park_bin.astype(np.float64), P_TKA: cells.titin_k,
         P_TAUP: cells.titin_tau_p, P_TAUA: cells.titin_tau_a,
+        P_PHIS: cells.park_short_fraction, P_NSHORT: cells.park_short_bins.astype(np.float64),
     }
 
 
@@ -93,6 +97,7 @@ def pack_constants(cells, dt: float, decay: np.ndarray, gain: np.ndarray) -> np.
         C[:, col] = v
     C[:, P_DT] = dt
     C[:, P_FPARK] = dt * cells.park_attach_sum
+    C[:, P_FPARKS] = dt * cells.park_short_attach_sum
     C[:, C_XV:C_XV + nb] = cells.xv
     C[:, C_XV + nb:C_XV + 2 * nb] = np.where(decay < TINY, 0.0, decay)
     C[:, C_XV + 2 * nb:] = np.where(gain < TINY, 0.0, gain)
@@ -121,4 +126,4 @@ def fingerprint() -> tuple:
             P_SIGMA, P_LSCALE, P_OFFSET, P_DX, P_FTOL, P_MINFB, P_DT, P_SHORTONLY, C_XV, S_N,
             S_L, S_LCMD, S_FACT, S_FB, S_D, S_OK, N_OUT, OK, NONE, NO_ROOT, BAD_INPUT,
             P_OFF, P_KTOFF, P_KTON, P_KFR, P_PHI, P_IPARK, P_FPARK, P_TKA, P_TAUP, P_TAUA,
-            S_OFF, S_LT)
+            S_OFF, S_LT, P_PHIS, P_NSHORT, P_FPARKS)

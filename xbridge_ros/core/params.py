@@ -59,8 +59,9 @@ class HalfSarcomereParams:
         ``off_state`` (bool), ``k_to_off_per_s`` (ON -> OFF), ``k_to_on_per_s`` (OFF -> ON,
         times 1 + ``off_k_force`` max(F, 0) / ``off_force_ref_N_per_m2``),
         ``off_park_fraction`` (share, 0..1, of the heads detached from strains at or
-        beyond ``off_park_x_nm`` that park OFF), ``initial_off_fraction`` (0..1, after
-        reset).
+        beyond ``off_park_x_nm`` that park OFF), ``off_park_short_fraction`` (0..1, default 0:
+        off; the same on the shortening side, for heads detached from strains at or below
+        ``off_park_short_x_nm``), ``initial_off_fraction`` (0..1, after reset).
     Active titin (docs/model.md; off while ``titin_k_active_N_per_m2_per_nm`` is 0)
         force f_act ``titin_k_active_N_per_m2_per_nm`` max(0, L - L_t), the anchor L_t
         following L with the time constant ``titin_tau_passive_s`` + f_act
@@ -132,6 +133,8 @@ class HalfSarcomereParams:
     off_force_ref_N_per_m2: float = 1.62e5
     off_park_fraction: float = 0.0
     off_park_x_nm: float = 1.0
+    off_park_short_fraction: float = 0.0
+    off_park_short_x_nm: float = -5.0
     initial_off_fraction: float = 0.0
     # active titin (docs/model.md): off while titin_k_active_N_per_m2_per_nm == 0
     titin_k_active_N_per_m2_per_nm: float = 0.0
@@ -219,7 +222,7 @@ class HalfSarcomereParams:
         titin stiffness are checked with the other non-negative values)."""
         if not isinstance(self.off_state, bool):
             raise ParameterError(f"parameter off_state={self.off_state!r} is not true or false")
-        for name in ("off_park_fraction", "initial_off_fraction"):
+        for name in ("off_park_fraction", "off_park_short_fraction", "initial_off_fraction"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ParameterError(
                     f"parameter {name}={getattr(self, name)!r} must be in [0, 1]")
