@@ -9,9 +9,11 @@ the node's clock (``/clock`` under ``use_sim_time``):
   ``n_half_sarcomeres_in_series`` x half-sarcomere length, in length and force mode; the
   muscle-tendon length, fibre + tendon, in mtu mode), ``velocity`` = lengthening velocity
   in m/s (the change of that length over the model time since the previous published
-  state; 0 for the first state after start or reset), ``effort`` = force as the per-muscle
-  ``force`` topic gives it (N when ``cross_section_area_m2`` > 0 and always in mtu mode,
-  else stress in N m^-2).
+  state; 0 for the first state after start or reset), ``effort`` = force in N for every
+  muscle (REP 103): the per-muscle ``force`` of a muscle with ``cross_section_area_m2`` > 0
+  (always in mtu mode), else its stress times :data:`DEFAULT_AREA_M2` (a muscle without an
+  area of its own is given that documented one here; its per-muscle ``force`` topic goes
+  on carrying the stress in N m^-2, as docs/muscle_node.md says).
 * ``muscle_activity``: one entry per muscle and quantity, ``name`` = ``<muscle>/<quantity>``
   and the value in ``position``: ``bound_fraction`` (fraction of myosin heads bound),
   ``slack`` (1.0 slack, 0.0 not), and with a spindle ``ia_rate`` and ``ii_rate``
@@ -35,12 +37,14 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Time
 from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ..recording.cdr import JointStateEncoder
 from ..runtime.commands import CommandRejected
 from ..runtime.loop import MuscleLoop, output_column
+from ..runtime.modes import DEFAULT_AREA_M2, effort_scale  # noqa: F401  (DEFAULT_AREA_M2: its old home)
 from ..runtime.throttle import ThrottledReporter
 
 #: Array command topic -> the per-muscle command key it sets.
@@ -48,6 +52,61 @@ ARRAY_COMMANDS = {"activations": "activation", "length_cmds": "length_cmd",
                   "mtu_length_cmds": "mtu_length_cmd", "force_cmds": "force_cmd"}
 #: Minimum time between two warnings about one array topic, s.
 WARN_INTERVAL_S = 1.0
+#: How many names :func:`short_list` lists.
+SHORT_LIST_N = 5
+
+
+def short_list(names: Sequence[str], n: int = SHORT_LIST_N) -> str:
+    """A few of ``names`` and their count, for a one-line message (``a, b, c, ... (1000)``)."""
+    names = list(names)
+    if len(names) <= n:
+        return ", ".join(names)
+    return f"{', '.join(names[:n])}, ... ({len(names)} in all)"
+
+
+def entity_name_problem(node: Any, muscles: Sequence[Any]) -> str:
+    """Why a muscle's name makes one of its topic or service names invalid (too long: the
+    middleware allows 255 characters less a prefix), in one line; "" if none does.
+    Checked before any entity is made, so the node can exit with that line instead of
+    rclpy's traceback from the middle of its set-up."""
+    from rclpy.exceptions import NameValidationException
+    from rclpy.expand_topic_name import expand_topic_name
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    node_name, namespace = node.get_name(), node.get_namespace()
+    for m in muscles:
+        if not m.name:
+            continue
+        names = [(f"~/{m.name}/reset", True)] + [
+            (f"{m.name}/{key}", False) for key in (*m.output_keys, *m.command_keys)]
+        for name, service in names:
+            full = name
+            try:
+                full = expand_topic_name(name, node_name, namespace)
+                validate_full_topic_name(full, is_service=service)
+            except NameValidationException as exc:
+                short = m.name if len(m.name) <= 40 else f"{m.name[:24]}...{m.name[-8:]}"
+                reason = (str(exc).splitlines() or [type(exc).__name__])[0].rstrip(":")
+                return (f"muscle name {short!r} ({len(m.name)} characters) gives the "
+                        f"{'service' if service else 'topic'} name "
+                        f"{full if len(full) <= 60 else full[:40] + '...' + full[-12:]} "
+                        f"({len(full)} characters), which the middleware refuses: {reason}; "
+                        f"use a shorter name")
+    return ""
+
+
+def own_profile(qos: Any) -> Any:
+    """A copy of a QoSProfile (anything else as it is): rclpy applies a topic's
+    ``qos_overrides.<topic>.*`` parameters to the profile object it is given, in place,
+    so an entity created from a shared profile would carry the overrides of every topic
+    created before it."""
+    if not isinstance(qos, QoSProfile):
+        return qos
+    return QoSProfile(
+        history=qos.history, depth=qos.depth, reliability=qos.reliability,
+        durability=qos.durability, lifespan=qos.lifespan, deadline=qos.deadline,
+        liveliness=qos.liveliness, liveliness_lease_duration=qos.liveliness_lease_duration,
+        avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
 
 
 def stamp(t_ns: int) -> Time:
@@ -89,6 +148,11 @@ class MuscleStateOutputs:
         # SI length: fibre (n_hs x hs_length) in length and force mode, fibre + tendon in mtu
         self._mtu = np.flatnonzero([m.config.mode == "mtu" for m in muscles])  # indices
         self._scale = np.array([m.config.n_half_sarcomeres_in_series * 1e-9 for m in muscles])
+        # effort in N: force x 1 where the muscle has an area (its force is in N already),
+        # else stress x DEFAULT_AREA_M2 (several muscles: their areas are fixed at start-up;
+        # one muscle's may change at runtime, so it is looked at every time)
+        self._muscles = muscles
+        self._effort_scale = self._areas_scale() if n > 1 else None
         # muscle_activity: per output key, (positions in the message, muscle indices)
         names: list[str] = []
         slots: dict[str, tuple[list[int], list[int]]] = {}
@@ -109,6 +173,9 @@ class MuscleStateOutputs:
         self._prev: list | None = None
         self._latest: list | None = None
         self._reset: set[int] = set()
+
+    def _areas_scale(self) -> np.ndarray:
+        return effort_scale([m.area_m2 for m in self._muscles])
 
     def forget(self, index: int | None = None) -> None:
         """After a reset: the next velocity of that muscle (None: of every muscle) is 0."""
@@ -166,8 +233,9 @@ class MuscleStateOutputs:
             vel = (pos - self._lengths(self._prev)) / dt
             if reset:
                 vel[list(reset)] = 0.0
-        force = output_column(values, self._keys, "force")
-        latest[4] = self._states.encode(t_ns, pos, vel, force)
+        scale = self._effort_scale if self._effort_scale is not None else self._areas_scale()
+        effort = output_column(values, self._keys, "force") * scale
+        latest[4] = self._states.encode(t_ns, pos, vel, effort)
         return latest[4]
 
     def _activity_bytes(self) -> bytes:
@@ -228,7 +296,7 @@ class ArrayCommands:
         reason = ""
         if len(data) != len(muscles):
             reason = (f"has {len(data)} values for {len(muscles)} muscles "
-                      f"({', '.join(m.name or 'muscle' for m in muscles)})")
+                      f"({short_list([m.name or 'muscle' for m in muscles])})")
         else:
             for m, value in zip(muscles, data):
                 try:
@@ -255,10 +323,12 @@ class StampedCommands:
     ``gamma_static``); the value is in ``position``, in that topic's unit;
     ``header.stamp`` is the node-clock time the value is for. The step whose time reaches
     the stamp uses it (:mod:`xbridge_ros.runtime.timed`: ``hold``, or ``linear`` between
-    stamped samples). A message with an unknown name, a value a muscle refuses, fewer
-    positions than names, or a stamp more than ``max_lead_s`` ahead of the model is
-    rejected whole with a throttled warning; a stamp already passed applies at the next
-    step (throttled warning: the sender's clock or lead is off).
+    stamped samples). A message with an unknown or repeated name, a value a muscle
+    refuses, a number of positions other than of names, or a stamp more than ``max_lead_s`` ahead of
+    the model is rejected whole with a throttled warning, and the reason goes out on
+    ``muscle_commands/rejected`` (std_msgs/String, one message per rejected message,
+    unthrottled: a sender such as protocol_player counts them and fails); a stamp already
+    passed applies at the next step (throttled warning: the sender's clock or lead is off).
 
     Args:
         node: the MuscleNode (``hold_command`` records the values as received commands).
@@ -284,24 +354,38 @@ class StampedCommands:
             for topic in m.commands.topics:
                 key = f"{m.name}/{topic}" if m.name else topic
                 self._names[key] = (i, topic, m.commands.spec(topic).name)
+        self._known = short_list(sorted(self._names))
+        from std_msgs.msg import String
+
+        self._String = String
+        self._pub_rejected = node.create_publisher(
+            String, "muscle_commands/rejected",
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         node.subscribe_command(JointState, "muscle_commands", self._on_msg, qos, overrides)
 
     def _reject(self, why: str) -> None:
         self.rejected_total += 1
-        self._warn.report(f"rejected muscle_commands message: {why}; nothing applied "
-                          f"({self.rejected_total} rejected so far)")
+        text = (f"rejected muscle_commands message: {why}; nothing applied "
+                f"({self.rejected_total} rejected so far)")
+        self._warn.report(text)
+        if self._pub_rejected.get_subscription_count():
+            self._pub_rejected.publish(self._String(data=text))
 
     def _on_msg(self, msg: JointState) -> None:
         t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if len(msg.position) < len(msg.name):
+        if len(msg.position) != len(msg.name):
             self._reject(f"{len(msg.name)} names but {len(msg.position)} positions")
+            return
+        if len(set(msg.name)) != len(msg.name):
+            seen: set[str] = set()
+            twice = next(n for n in msg.name if n in seen or seen.add(n))
+            self._reject(f"name {twice!r} given more than once")
             return
         entries = []
         for name, value in zip(msg.name, msg.position):
             target = self._names.get(name)
             if target is None:
-                self._reject(f"unknown command {name!r} (known: "
-                             f"{', '.join(sorted(self._names))})")
+                self._reject(f"unknown command {name!r} (known: {self._known})")
                 return
             i, topic, _driver_name = target
             try:
