@@ -8,7 +8,7 @@
     per_muscle_topics: true     # with muscles: the std_msgs topics of each muscle too (read-only)
     dt_s: 0.0                   # model time step, s; 0 = the preset's recommended_dt_s, else 0.001 (read-only)
     publish_rate_hz: 1000.0     # tick rate on the node clock, Hz (runtime-changeable)
-    preset: thesis              # thesis | thesis_passive | gaussian_quartic | skeletal_fast (read-only)
+    preset: thesis              # thesis | thesis_passive | gaussian_quartic | skeletal_fast_2state | skeletal_fast | cat_soleus (read-only)
     params_file: ""             # YAML model parameters; "" = use preset (read-only)
     initial_length_nm: 1160.0   # length and length command at start and after ~/reset, nm
     initial_activation: 0.0     # activation at start and after ~/reset, 0..1
