@@ -58,3 +58,19 @@ def test_documented_goal_figures_hold(name):
     for k, g in r["goals"].items():
         assert g["value"] == pytest.approx(doc["goals"][k]["value"], rel=1e-6, abs=1e-9), k
         assert g["met"] == doc["goals"][k]["met"], k
+
+
+def test_cat_soleus_spec_loads_fits_the_fit_split_only_and_holds_its_values():
+    from xbridge_ros.fitting import load_spec
+
+    spec = load_spec(FITS / "cat_soleus.yaml")
+    assert spec.dt_s == preset("cat_soleus").recommended_dt_s
+    fitted = HalfSarcomereParams.from_yaml(FITS / "cat_soleus_params.yaml")
+    for p in spec.parameters:
+        assert p.lower <= getattr(fitted, p.name) <= p.upper, p.name
+    kinds = {t.kind for t in spec.targets}
+    assert kinds == {"benchmark", "force_velocity"}
+    fv = next(t for t in spec.targets if t.kind == "force_velocity")
+    # the steady readout: one pass of the strain grid at the base's compliance
+    assert fv.ramp_length_nm(spec.base) == pytest.approx(
+        (spec.base.x_max_nm - spec.base.x_min_nm) / spec.base.compliance_factor)
