@@ -60,7 +60,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSPolicyKind, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Bool, Float64
@@ -72,11 +72,9 @@ from ..recording import RecordingError
 from ..recording.cdr import decode_float64
 from ..runtime.commands import CommandRejected
 from ..runtime.loop import MuscleLoop
-from ..runtime.muscle_config import MuscleConfigError, build_loop, check_muscle_names
 from ..runtime.scheduler import TickRecord
 from ..runtime.throttle import ThrottledReporter
 from ..runtime.ticker import WallTicker
-from ..runtime.timed import TimedCommands
 from .muscle_io import (
     ArrayCommands,
     MuscleStateOutputs,
@@ -84,23 +82,22 @@ from .muscle_io import (
     entity_name_problem,
     own_profile,
 )
-from .muscle_parameters import (
-    EXECUTORS,
-    MUSCLE_PARAMETERS,
-    TICK_SOURCES,
-    blame_muscle,
-    muscle_parameter_specs,
+from .muscle_parameters import MUSCLE_PARAMETERS
+from .muscle_setup import (
+    NodeStartupError,
+    build_node_loop,
+    node_qos,
+    read_parameters,
+    timed_commands,
 )
 from .node_health import NodeHealth
 from .node_process import run_node
-from .parameters import declare_parameters, undeclared_overrides
+from .parameters import undeclared_overrides
 from .recording_control import RecordingControl
 
 NODE_NAME = "muscle"
 #: Minimum time between two warnings of the same kind, s.
 WARN_INTERVAL_S = 1.0
-_RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE,
-                "best_effort": ReliabilityPolicy.BEST_EFFORT}
 #: Tick statistics kept for the shutdown summary (most recent ticks).
 _STATS_LEN = 200_000
 #: With several muscles, the per-muscle topics' subscribers are counted every this many
@@ -108,10 +105,6 @@ _STATS_LEN = 200_000
 SUBSCRIBER_RECOUNT_TICKS = 20
 #: The node's parameter table (:mod:`xbridge_ros.ros.muscle_parameters`).
 PARAMETERS = MUSCLE_PARAMETERS
-
-
-class NodeStartupError(RuntimeError):
-    """The node's parameters do not describe a runnable muscle; the message says why."""
 
 
 class MuscleRecorder(Protocol):
@@ -180,53 +173,49 @@ class MuscleNode(Node):
 
     # ------------------------------------------------------------------ set-up
     def _setup(self) -> None:
-        v = declare_parameters(self, PARAMETERS.values(), NodeStartupError)
-        log = self.get_logger()
-        try:
-            names = check_muscle_names(list(v["muscles"]))
-        except MuscleConfigError as exc:
-            raise NodeStartupError(str(exc)) from None
-        per_muscle: dict[str, dict[str, Any]] = {}
-        for name in names:  # <name>.<parameter>, defaulting to the node-level value
-            mv = dict(v)
-            for key, value in declare_parameters(self, muscle_parameter_specs(name, v),
-                                                 NodeStartupError).items():
-                mv[key[len(name) + 1:]] = value
-            per_muscle[name] = mv
+        """parameters -> loop -> entities (each step in :mod:`xbridge_ros.ros.muscle_setup`
+        or a ``_make_*`` method below)."""
+        p = read_parameters(self)  # 1. parameters
+        v = p.values
         #: Whether the node runs on /clock (fixed for the node's life).
-        self.use_sim_time = bool(self.get_parameter("use_sim_time").value)
-        sim = self.use_sim_time
-        if v["qos_reliability"] not in _RELIABILITY:
-            raise NodeStartupError(
-                f"parameter qos_reliability={v['qos_reliability']!r} must be one of "
-                f"{', '.join(_RELIABILITY)}")
-        if v["executor"] not in EXECUTORS:
-            raise NodeStartupError(f"parameter executor={v['executor']!r} must be one of "
-                                   f"{', '.join(EXECUTORS)}")
+        self.use_sim_time = p.sim_time
         #: The executor :func:`main` spins the node with: ``single_threaded`` or
-        #: ``events`` (``auto`` resolved: events on the wall clock, where the tick thread
-        #: then shares the interpreter with an executor that takes each command in C++;
-        #: with the SingleThreadedExecutor a 1 kHz command stream costs ~0.15 ms of
-        #: Python per message and doubles the tick jitter).
-        self.executor_kind = str(v["executor"])
-        if self.executor_kind == "auto":
-            self.executor_kind = "single_threaded" if sim else "events"
-        if v["step_mode"] not in ("tick", "cosim"):
-            raise NodeStartupError(f"parameter step_mode={v['step_mode']!r} must be one of "
-                                   f"tick, cosim")
-        if v["tick_source"] not in TICK_SOURCES:
-            raise NodeStartupError(f"parameter tick_source={v['tick_source']!r} must be one "
-                                   f"of {', '.join(TICK_SOURCES)}")
+        #: ``events`` (``auto`` resolved, see :func:`~.muscle_setup.check_parameters`).
+        self.executor_kind = p.executor_kind
         self.tick_priority = ""
         self._tick_priority_asked = int(v["tick_thread_priority"])
-        if int(v["tick_thread_priority"]) and (v["tick_source"] == "timer" or sim):
-            log.warning("tick_thread_priority applies to the tick thread only "
-                        "(tick_source thread, wall clock); ignored")
-        if v["tick_source"] == "thread" and sim:
-            raise NodeStartupError("parameter tick_source='thread' ticks on the wall clock "
-                                   "only; use timer (or auto) with use_sim_time")
         #: What drives the ticks: "thread" (WallTicker) or "timer" (rclpy timer).
-        self.tick_source = "timer" if v["tick_source"] == "timer" or sim else "thread"
+        self.tick_source = p.tick_source
+        self._init_state()
+        self._loop = loop = build_node_loop(p)  # 2. loop
+        if why := entity_name_problem(self, loop.muscles):  # one line, not rclpy's traceback
+            raise NodeStartupError(why)
+        self._cmd = loop.commands  # the first (or only) muscle's
+        self._initial_length = float(v["initial_length_nm"])
+        cfg = loop.config
+        self._mode, self._act_input, self._spindle = cfg.mode, cfg.activation, cfg.spindle
+        qos, cmd_qos = node_qos(v)  # 3. entities
+        self._make_reporters()
+        per_muscle_topics = self._make_muscle_topics(v, qos, cmd_qos)
+        self._make_shared_topics(v, qos, cmd_qos)
+        self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
+        self._make_ticker(v)
+        #: The co-simulation service (``step_mode`` cosim: no ticks; each request runs
+        #: one tick to its stamp, :mod:`xbridge_ros.ros.cosim`), else None.
+        self.cosim = None
+        if v["step_mode"] == "cosim":
+            self._setup_cosim(v)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._locked(self._apply_parameters))
+        self._make_recording(v, qos, per_muscle_topics)
+        #: The outputs of the last published tick, per muscle (empty before the first).
+        self.last_outputs: tuple = ((),) * len(loop.muscles)
+        self._health = NodeHealth(self)
+        self._log_ready(v)
+
+    def _init_state(self) -> None:
+        """The node's bookkeeping before any entity exists: lock, polled subscriptions,
+        command loss count, recorders and tick statistics."""
         #: Held by ticks, services, parameter changes and recorder writes (the tick
         #: thread and the executor's callbacks run concurrently).
         self._lock = threading.RLock()
@@ -244,41 +233,16 @@ class MuscleNode(Node):
         self._poll_on_match = False
         #: The exception that stopped the tick thread, or None.
         self.tick_error: BaseException | None = None
-        try:
-            self._loop = build_loop(v, sim_time=sim, muscles=per_muscle)
-        except MuscleConfigError as exc:
-            raise NodeStartupError(blame_muscle(str(exc), v, per_muscle, sim_time=sim)) \
-                from None
-        loop = self._loop
-        if why := entity_name_problem(self, loop.muscles):  # one line, not rclpy's traceback
-            raise NodeStartupError(why)
-        if sim and float(v["sim_time_anchor_s"]) > 0.0:
-            # a lockstep simulator's anchor: the first /clock after it runs its steps
-            loop.scheduler.anchor_at(round(float(v["sim_time_anchor_s"]) * 1e9))
-        self._cmd = loop.commands  # the first (or only) muscle's
-        self._initial_length = float(v["initial_length_nm"])
-        cfg = loop.config
-        self._mode, self._act_input, self._spindle = cfg.mode, cfg.activation, cfg.spindle
-
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(v["qos_depth"]),
-                         reliability=_RELIABILITY[v["qos_reliability"]],
-                         durability=DurabilityPolicy.VOLATILE)
-        if v["qos_command_reliability"] not in _RELIABILITY:
-            raise NodeStartupError(
-                f"parameter qos_command_reliability={v['qos_command_reliability']!r} must "
-                f"be one of {', '.join(_RELIABILITY)}")
-        # commands: best effort by default, which every publisher reaches (a reliable
-        # subscription misses best-effort publishers)
-        cmd_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST,
-                             depth=int(v["qos_command_depth"]),
-                             reliability=_RELIABILITY[v["qos_command_reliability"]],
-                             durability=DurabilityPolicy.VOLATILE)
         self._recorders: list[MuscleRecorder] = []
         self._tick_intervals_ns: deque[int] = deque(maxlen=_STATS_LEN)
         self._tick_work_ns: deque[int] = deque(maxlen=_STATS_LEN)
         self._last_tick_mono: int | None = None
         self._closed = False
 
+    def _make_reporters(self) -> None:
+        """The throttled warnings of the ticks and the reset log (one call site each:
+        rclpy refuses two severities from one)."""
+        log = self.get_logger()
         self._warn_skip = ThrottledReporter(WARN_INTERVAL_S, log.warning)
         self._warn_clock = ThrottledReporter(WARN_INTERVAL_S, log.warning)
         # warning, like every other reporter: rclpy refuses two severities from one call site
@@ -287,9 +251,14 @@ class MuscleNode(Node):
         # severities from one, and the reporters above emit warnings)
         self._info_reset = ThrottledReporter(WARN_INTERVAL_S, lambda text: log.info(text))
 
-        # One muscle (no `muscles`): its topics at the node's namespace, with rclpy's QoS
-        # overrides; several: under each muscle's name, with the node's QoS parameters
-        # (thousands of override parameters would slow the start-up).
+    def _make_muscle_topics(self, v: dict[str, Any], qos: Any, cmd_qos: Any) -> bool:
+        """Each muscle's output publishers, polled command subscriptions and (named
+        muscles) ``~/<name>/reset`` service; True if the per-muscle topics exist.
+
+        One muscle (no `muscles`): its topics at the node's namespace, with rclpy's QoS
+        overrides; several: under each muscle's name, with the node's QoS parameters
+        (thousands of override parameters would slow the start-up)."""
+        loop, log = self._loop, self.get_logger()
         single = len(loop.muscles) == 1 and not loop.muscles[0].name
         self._poll_on_match = not single
         overrides = QoSOverridingOptions.with_default_policies() if single else None
@@ -336,19 +305,25 @@ class MuscleNode(Node):
         #: per-muscle topics with subscribers: (muscle, output index, publisher, message)
         self._recount, self._subscribed = 0, []
         self._output_subs: dict[int, int] = {}  # one muscle: output index -> subscribers
+        return per_muscle
+
+    def _make_shared_topics(self, v: dict[str, Any], qos: Any, cmd_qos: Any) -> None:
+        """The topics of all muscles at once: muscle_states/muscle_activity, the array
+        commands and the stamped commands (with the loop's timed-command queue)."""
+        loop = self._loop
         self._state_out = MuscleStateOutputs(
             self, loop, [m.name or self.get_name() for m in loop.muscles], qos,
             QoSOverridingOptions.with_default_policies(), lock=self._lock)
         self._array_cmds = ArrayCommands(self, loop, cmd_qos,
                                          QoSOverridingOptions.with_default_policies())
-        try:
-            loop.timed = TimedCommands(v["timed_command_interpolation"])
-        except ValueError as exc:
-            raise NodeStartupError(f"parameter timed_command_interpolation: {exc}") from None
+        loop.timed = timed_commands(v)
         self._stamped_cmds = StampedCommands(self, loop, cmd_qos,
                                              float(v["timed_command_max_lead_s"]),
                                              QoSOverridingOptions.with_default_policies())
-        self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
+
+    def _make_ticker(self, v: dict[str, Any]) -> None:
+        """The clock the ticks read and what drives them: the tick thread (started by a
+        one-shot timer once the node is spun) or an rclpy timer."""
         self._clock = self.get_clock()
         if self.tick_source == "thread":
             # the node's wall clock (ROS_TIME without sim time = the system clock,
@@ -368,28 +343,24 @@ class MuscleNode(Node):
             self._start_timer = self.create_timer(0.001, self._start_ticking)
         else:
             self._timer = self.create_timer(period_ns * 1e-9, self._on_timer_locked)
-        #: The co-simulation service (``step_mode`` cosim: no ticks; each request runs
-        #: one tick to its stamp, :mod:`xbridge_ros.ros.cosim`), else None.
-        self.cosim = None
-        if v["step_mode"] == "cosim":
-            self._setup_cosim(v)
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._locked(self._apply_parameters))
 
+    def _make_recording(self, v: dict[str, Any], qos: Any, per_muscle_topics: bool) -> None:
+        """The ``~/record`` control, and the recording of ``record_path`` started."""
         self._recording = RecordingControl(
-            self, loop, initial_activation=float(v["initial_activation"]), qos=qos,
+            self, self._loop, initial_activation=float(v["initial_activation"]), qos=qos,
             # the per-muscle topics are recorded where the node publishes them
             outputs={key: self.resolve_topic_name(key) for key in self._record_keys}
-            if per_muscle else {}, locked=self._locked)
+            if per_muscle_topics else {}, locked=self._locked)
         if v["record_path"]:
             STARTUP_STOP.disarm()  # from here on a stop closes the recording (main)
             try:
                 self._recording.start(v["record_path"])
             except RecordingError as exc:
                 raise NodeStartupError(f"record_path: {exc}") from None
-        #: The outputs of the last published tick, per muscle (empty before the first).
-        self.last_outputs: tuple = ((),) * len(loop.muscles)
-        self._health = NodeHealth(self)
+
+    def _log_ready(self, v: dict[str, Any]) -> None:
+        """Warn of unknown parameter overrides; log the one ``muscle ready`` line."""
+        log, loop = self.get_logger(), self._loop
         unknown = undeclared_overrides(self, ("use_sim_time",))
         if unknown:
             log.warning(f"ignoring unknown parameter(s) {', '.join(unknown)} (not parameters "
@@ -401,7 +372,7 @@ class MuscleNode(Node):
             f"{v['publish_rate_hz']} Hz, params "
             f"{v['params_file'] or 'preset ' + v['preset']}, L={self._initial_length} nm, "
             f"commands {', '.join(loop.command_keys)}, force in {force_unit}, "
-            f"sim time {'on' if sim else 'off'}")
+            f"sim time {'on' if self.use_sim_time else 'off'}")
 
     def _setup_cosim(self, v: dict[str, Any]) -> None:
         """step_mode cosim: the tick thread never starts; requests drive the steps."""
