@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import functools
 import math
-import statistics
 import sys
 import threading
 import time
@@ -57,7 +56,6 @@ from typing import Any, Protocol
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSPolicyKind, QoSProfile, ReliabilityPolicy
@@ -83,6 +81,13 @@ from .muscle_io import (
     own_profile,
 )
 from .muscle_parameters import MUSCLE_PARAMETERS
+from .muscle_process import (
+    CLOSE_TIMEOUT_S,
+    STARTUP_STOP,
+    STOP_POLL_S,
+    SWITCH_INTERVAL_S,
+    make_executor,
+)
 from .muscle_setup import (
     NodeStartupError,
     build_node_loop,
@@ -90,6 +95,7 @@ from .muscle_setup import (
     read_parameters,
     timed_commands,
 )
+from .muscle_summary import jitter_p99_us, tick_summary
 from .node_health import NodeHealth
 from .node_process import run_node
 from .parameters import undeclared_overrides
@@ -894,12 +900,7 @@ class MuscleNode(Node):
 
     def jitter_p99_us(self, last: int = 2000) -> float:
         """p99 of |tick interval - period| over the last ``last`` ticks, us (NaN if none)."""
-        iv = list(self._tick_intervals_ns)[-last:]
-        if not iv:
-            return math.nan
-        period = self._timer.timer_period_ns
-        s = sorted(abs(x - period) for x in iv)
-        return s[min(len(s) - 1, int(0.99 * len(s)))] / 1e3
+        return jitter_p99_us(self._tick_intervals_ns, self._timer.timer_period_ns, last)
 
     @property
     def skipped_steps(self) -> int:
@@ -954,40 +955,14 @@ class MuscleNode(Node):
     def summary(self) -> str:
         """One line of run statistics: counts, and over the last ticks kept (since the
         last ``publish_rate_hz`` change) tick interval, tick jitter (|interval -
-        period|) and tick work, us. Safe to call while the node ticks."""
-        def pct(data: list[int], q: float) -> str:
-            if not data:
-                return "nan"
-            s = sorted(data)
-            return f"{s[min(len(s) - 1, int(q * len(s)))] / 1e3:.1f}"
-        # copies first (one C call each): the tick thread may append meanwhile
-        iv, work = list(self._tick_intervals_ns), list(self._tick_work_ns)
-        med = f"{statistics.median(iv) / 1e3:.1f}" if iv else "nan"
-        period = self._timer.timer_period_ns
-        jitter = [abs(x - period) for x in iv]
-        sched = self._loop.scheduler
-        return (f"summary: ticks={self.ticks} steps={sched.steps_total} "
-                f"skipped_steps={sched.skipped_total} "
-                f"max_steps_per_tick={self.max_steps_per_tick} "
-                f"clock_jumps_back={sched.clock_jumps_back} "
-                f"rejected_commands={self.rejected_commands} "
-                f"lost_commands={self.lost_commands} "
-                f"tick_interval_us_median={med} tick_interval_us_p99={pct(iv, 0.99)} "
-                f"tick_interval_us_max={max(iv) / 1e3 if iv else math.nan:.1f} "
-                f"tick_jitter_us_median={pct(jitter, 0.5)} "
-                f"tick_jitter_us_p99={pct(jitter, 0.99)} "
-                f"tick_work_us_median={pct(work, 0.5)} "
-                f"tick_work_us_p99={pct(work, 0.99)}"
-                f"{self._recording_summary()}")
-
-    def _recording_summary(self) -> str:
-        """`` recording_dropped_ticks=... recording_dropped_messages=...`` (the writer fell
-        behind; "" when nothing was dropped or nothing recorded)."""
-        st = self._recording.status()
-        if not (st.get("dropped_ticks") or st.get("dropped_messages")):
-            return ""
-        return (f" recording_dropped_ticks={st['dropped_ticks']} "
-                f"recording_dropped_messages={st['dropped_messages']}")
+        period|) and tick work, us (:func:`~.muscle_summary.tick_summary`). Safe to call
+        while the node ticks."""
+        return tick_summary(self._tick_intervals_ns, self._tick_work_ns,
+                            self._timer.timer_period_ns, self._loop.scheduler,
+                            ticks=self.ticks, max_steps_per_tick=self.max_steps_per_tick,
+                            rejected_commands=self.rejected_commands,
+                            lost_commands=self.lost_commands,
+                            recording=self._recording.status())
 
     def destroy_node(self) -> None:
         """Stop the tick thread (it publishes), then destroy the node's entities."""
@@ -1034,74 +1009,6 @@ class MuscleNode(Node):
         if self.cosim is not None:
             print(f"[muscle_node] {self.get_fully_qualified_name()} {self.cosim.summary()}",
                   file=sys.stderr, flush=True)
-
-
-#: Longest time the spin loop blocks without checking its stop conditions, s (steady
-#: clock, so that a node under sim time with a stopped /clock is still woken). A stop
-#: signal wakes the loop at once (node_process); a tick error is seen within this time.
-#: Long, because every wake-up of the executor holds the interpreter lock for a while,
-#: which the tick thread then waits for (10 wake-ups/s doubled the tick jitter p99).
-STOP_POLL_S = 1.0
-#: Longest wait of :meth:`MuscleNode.close` for the tick thread and for the lock, s.
-CLOSE_TIMEOUT_S = 2.0
-#: The muscle_node process's GIL switch interval, s (Python's default is 0.005).
-SWITCH_INTERVAL_S = 0.0001
-
-
-class _StartupStop:
-    """SIGINT/SIGTERM while :func:`main` builds the node: the process ends at once.
-
-    Building a node of 1000 muscles takes tens of seconds (thousands of DDS entities) and
-    destroying it as long; the process's own handlers only set a flag, so a Ctrl-C meant
-    waiting for both. While armed (from the start of the build until a recording is about
-    to be opened: nothing is then open that a stop must close) a signal prints
-    ``stopped during start-up`` and exits with status 0 without tearing DDS down, as a
-    start-up error does. Disarmed, the handlers before it are back in charge (the flag).
-    """
-
-    def __init__(self) -> None:
-        self._previous: dict[int, Any] = {}
-
-    def arm(self) -> None:
-        import signal
-
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._previous[sig] = signal.signal(sig, self._on_signal)
-
-    def disarm(self) -> None:
-        """Give the signals back to the handlers before :meth:`arm` (idempotent)."""
-        import signal
-
-        previous, self._previous = self._previous, {}
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-
-    def _on_signal(self, signum: int, frame: Any) -> None:
-        from . import entry_points
-
-        print("[muscle_node] stopped during start-up", file=sys.stderr)
-        entry_points.exit_now(0)
-
-
-#: Armed by :func:`main` while the node is built (a no-op in other processes).
-STARTUP_STOP = _StartupStop()
-
-
-def make_executor(kind: str = "single_threaded") -> Any:
-    """The executor of the ``muscle_node`` process (``MuscleNode.executor_kind``, from the
-    parameter ``executor``).
-
-    ``single_threaded``: a SingleThreadedExecutor (under sim time, and on request); its
-    Python wait-set handling costs about 0.15 ms per wake-up (an empty 1 kHz rclpy timer
-    alone takes about 35 % of a core here). ``events`` (the default on the wall clock):
-    rclpy's experimental EventsExecutor, which waits and takes messages in C++; wall
-    clock only.
-    """
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor()
-    return SingleThreadedExecutor()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,65 @@
+"""The muscle_node's run statistics as text: the shutdown summary line and the tick
+jitter figure of its diagnostics (from the tick intervals and work times the node keeps,
+ns). Nothing here touches ROS."""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections.abc import Iterable
+from typing import Any
+
+
+def percentile_us(data: list[int], q: float) -> str:
+    """The ``q`` quantile of ``data`` (ns), in us with one decimal ("nan" if empty)."""
+    if not data:
+        return "nan"
+    s = sorted(data)
+    return f"{s[min(len(s) - 1, int(q * len(s)))] / 1e3:.1f}"
+
+
+def jitter_p99_us(intervals_ns: Iterable[int], period_ns: int, last: int = 2000) -> float:
+    """p99 of |tick interval - period| over the last ``last`` intervals, us (NaN if none)."""
+    iv = list(intervals_ns)[-last:]
+    if not iv:
+        return math.nan
+    s = sorted(abs(x - period_ns) for x in iv)
+    return s[min(len(s) - 1, int(0.99 * len(s)))] / 1e3
+
+
+def recording_summary(status: dict[str, Any]) -> str:
+    """`` recording_dropped_ticks=... recording_dropped_messages=...`` (the writer fell
+    behind; "" when nothing was dropped or nothing recorded)."""
+    if not (status.get("dropped_ticks") or status.get("dropped_messages")):
+        return ""
+    return (f" recording_dropped_ticks={status['dropped_ticks']} "
+            f"recording_dropped_messages={status['dropped_messages']}")
+
+
+def tick_summary(intervals_ns: Iterable[int], work_ns: Iterable[int], period_ns: int,
+                 sched: Any, *, ticks: int, max_steps_per_tick: int,
+                 rejected_commands: int, lost_commands: int,
+                 recording: dict[str, Any]) -> str:
+    """The ``summary: ticks=... steps=...`` line: the counts, and tick interval, tick
+    jitter (|interval - period|) and tick work over the intervals given, us.
+
+    ``sched`` is the loop's StepScheduler (steps, skipped steps, clock jumps);
+    ``recording`` the recording's status (its drops are appended)."""
+    # copies first (one C call each): the tick thread may append meanwhile
+    iv, work = list(intervals_ns), list(work_ns)
+    med = f"{statistics.median(iv) / 1e3:.1f}" if iv else "nan"
+    jitter = [abs(x - period_ns) for x in iv]
+    pct = percentile_us
+    return (f"summary: ticks={ticks} steps={sched.steps_total} "
+            f"skipped_steps={sched.skipped_total} "
+            f"max_steps_per_tick={max_steps_per_tick} "
+            f"clock_jumps_back={sched.clock_jumps_back} "
+            f"rejected_commands={rejected_commands} "
+            f"lost_commands={lost_commands} "
+            f"tick_interval_us_median={med} tick_interval_us_p99={pct(iv, 0.99)} "
+            f"tick_interval_us_max={max(iv) / 1e3 if iv else math.nan:.1f} "
+            f"tick_jitter_us_median={pct(jitter, 0.5)} "
+            f"tick_jitter_us_p99={pct(jitter, 0.99)} "
+            f"tick_work_us_median={pct(work, 0.5)} "
+            f"tick_work_us_p99={pct(work, 0.99)}"
+            f"{recording_summary(recording)}")
