@@ -36,7 +36,7 @@ BEFORE_HANDLERS = {"xbridge_ros", "xbridge_ros.ros", "xbridge_ros.ros.entry_poin
 #: protocol_player and body_node); and the process shell, node_process (imported by the
 #: node module, or by main()).
 TRIGGERS = {
-    "muscle_node": ("xbridge_ros.ros.muscle_node", "statistics", "rclpy",
+    "muscle_node": ("xbridge_ros.ros.muscle_node", "math", "rclpy",
                     "xbridge_ros.ros.node_process"),
     "protocol_player": ("xbridge_ros.ros.protocol_player", "xbridge_ros.ros.parameters",
                         "rclpy", "xbridge_ros.ros.node_process"),
