@@ -121,3 +121,29 @@ def test_summary_text_from_tick_statistics() -> None:
     assert "tick_interval_us_median=nan" in empty and "tick_interval_us_max=nan" in empty
     assert recording_summary({"dropped_ticks": 2, "dropped_messages": 0}) == \
         " recording_dropped_ticks=2 recording_dropped_messages=0"
+
+
+def test_the_moved_names_are_importable_where_they_were() -> None:
+    import_ros()
+    from xbridge_ros.ros import (
+        muscle_node,
+        muscle_process,
+        muscle_setup,
+        muscle_summary,
+        player_schedule,
+        protocol_player,
+    )
+
+    assert muscle_node.NodeStartupError is muscle_setup.NodeStartupError
+    for name in ("STOP_POLL_S", "CLOSE_TIMEOUT_S", "SWITCH_INTERVAL_S", "STARTUP_STOP",
+                 "make_executor"):
+        assert getattr(muscle_node, name) is getattr(muscle_process, name)
+    assert muscle_node.jitter_p99_us is muscle_summary.jitter_p99_us
+    for name in ("MuscleNode", "MuscleRecorder", "PARAMETERS", "NODE_NAME", "main",
+                 "WARN_INTERVAL_S", "SUBSCRIBER_RECOUNT_TICKS"):
+        assert hasattr(muscle_node, name), name
+    for name in player_schedule.__all__:
+        assert getattr(protocol_player, name) is getattr(player_schedule, name), name
+    assert set(player_schedule.__all__) < set(protocol_player.__all__)
+    for name in ("ProtocolPlayer", "PARAMETERS", "NODE_NAME", "REJECTION_SETTLE_S", "main"):
+        assert hasattr(protocol_player, name), name
