@@ -216,11 +216,17 @@ class ProtocolPlayer:
             raise
 
     def _setup(self, schedule: Schedule | None) -> None:
-        from rclpy.clock import Clock, ClockType
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from std_msgs.msg import Float64
-
+        """parameters -> schedule -> settings -> publishers -> play state -> log line."""
         v = declare_parameters(self.node, PARAMETERS.values(), PlayerError)
+        schedule = self._checked_schedule(v, schedule)
+        qos = self._read_settings(v, schedule)
+        self._make_publishers(v, qos, schedule)
+        self._init_play_state(v, schedule)
+        self._log_playing(v)
+
+    def _checked_schedule(self, v: dict[str, Any], schedule: Schedule | None) -> Schedule:
+        """The schedule given, or the one the parameters name, checked playable (warns
+        of unknown parameters and of the schedule's notes); sets :attr:`loop`."""
         unknown = undeclared_overrides(self.node, ("use_sim_time",))
         if unknown:
             self.node.get_logger().warning(
@@ -235,6 +241,13 @@ class ProtocolPlayer:
         self.loop = bool(v["loop"])
         if self.loop and not schedule.duration_s > 0:
             raise PlayerError(f"{schedule.source}: cannot loop a schedule of zero duration")
+        return schedule
+
+    def _read_settings(self, v: dict[str, Any], schedule: Schedule) -> Any:
+        """Timing, waiting and length-map settings from the parameters, checked; the
+        topics' QoS profile."""
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
         reliability = {"reliable": ReliabilityPolicy.RELIABLE,
                        "best_effort": ReliabilityPolicy.BEST_EFFORT}.get(v["qos_reliability"])
         if reliability is None:
@@ -263,6 +276,15 @@ class ProtocolPlayer:
         if scale == 0:
             raise PlayerError("parameter length_scale must not be 0")
         self.length_scale, self.length_offset = scale, offset
+        return qos
+
+    def _make_publishers(self, v: dict[str, Any], qos: Any, schedule: Schedule) -> None:
+        """The two Float64 publishers, and with ``stamped_lead_s`` the stamped-command
+        publisher and the subscription to its rejections; the schedule's payloads."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Float64
+
+        scale, offset = self.length_scale, self.length_offset
         self._lead_ns = int(round(float(v["stamped_lead_s"]) * 1e9))
         self._stamped_pub = None
         if self._lead_ns:
@@ -288,6 +310,11 @@ class ProtocolPlayer:
         #: The payload of each schedule message (the length map applied), in order.
         self.payloads = tuple(scaled_value(m, scale, offset) for m in schedule.messages)
         self._Float64 = Float64
+
+    def _init_play_state(self, v: dict[str, Any], schedule: Schedule) -> None:
+        """The play state (waiting for subscribers) and the steady-clock timer."""
+        from rclpy.clock import Clock, ClockType
+
         self._clock = self.node.get_clock()
         # Source-time offsets in integer ns so that long loops do not drift.
         self._offsets_ns = [int(round(m.t_s * 1e9)) for m in schedule.messages]
@@ -308,7 +335,11 @@ class ProtocolPlayer:
         self._timer = self.node.create_timer(
             1.0 / float(v["check_rate_hz"]), self._on_timer,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
-        s = schedule
+
+    def _log_playing(self, v: dict[str, Any]) -> None:
+        """The one ``playing ...`` line: source, counts, timing, what it waits for."""
+        scale, offset = self.length_scale, self.length_offset
+        s = self.schedule
         mapped = not (self.length_topic == "length_cmd" and scale == 1.0 and offset == 0.0)
         extra = ""
         if s.initial_length_nm is not None:
