@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from xbridge_ros import replay as replay_mod
 from xbridge_ros.cli.main import main as xbridge
 from xbridge_ros.core.model import numba_available
+from xbridge_ros.replay import load as replay_load
 from xbridge_ros.replay import replay_file, verify
 from xbridge_ros.replay.verdict import judge, platform_match
 
@@ -71,9 +71,9 @@ def test_the_tolerance_has_teeth_on_an_old_recording(monkeypatch) -> None:
     if not numba_available():
         pytest.skip("recorded with the numba backend")
     # demo_rest replayed with the slack onset rule it was not recorded with
-    legacy = {k: v for k, v in replay_mod._LEGACY_SLACK.items()
+    legacy = {k: v for k, v in replay_load._LEGACY_SLACK.items()
               if k != "slack_only_when_shortened"}
-    monkeypatch.setattr(replay_mod, "_LEGACY_SLACK", legacy)
+    monkeypatch.setattr(replay_load, "_LEGACY_SLACK", legacy)
     *_, devs, _, match = _judged("recordings_v0.2/demo_rest")
     verdict = judge(devs, match)
     assert not verdict.ok and verdict.worst_relative > 1e-3, verdict.line
