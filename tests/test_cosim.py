@@ -156,9 +156,13 @@ def test_cosim_node_steps_duplicates_and_refusals(ros_context, spinner) -> None:
 
     muscle = _muscle_node(ros_context, "/cs")
     spinner.add(muscle)
-    _, client = _client(ros_context, spinner, "/cs")
+    # no re-sends (a slow reply on a busy machine would add duplicates to the counts)
+    _, client = _client(ros_context, spinner, "/cs", resend_s=60.0)
     assert client.wait_for_server(20.0)
+    client.resend_s = 0.2  # the start: re-sent until the reply side has matched too
     rest = client.start(2_000_000_000, 30.0)
+    client.resend_s = 60.0
+    dup0 = muscle.cosim.session.counts["duplicate"]  # re-sent starts, if any
     assert rest.name == ("muscle", "muscle/bound_fraction", "muscle/slack", "muscle/ia_rate",
                          "muscle/ii_rate")
     L = MUSCLE.rest_mtu_length_m
@@ -181,7 +185,7 @@ def test_cosim_node_steps_duplicates_and_refusals(ros_context, spinner) -> None:
     assert (again.stamp_ns, again.position, again.effort[0]) == (r.stamp_ns, r.position,
                                                                 r.effort[0])
     assert muscle.loop.scheduler.steps_total == steps
-    assert muscle.cosim.session.counts["duplicate"] == 1
+    assert muscle.cosim.session.counts["duplicate"] == dup0 + 1
     for stamp, cmd, why in [
             (t - 1_000_000, {"activation": 0.1}, "before the model time"),
             (t + 150_000, {"activation": 0.1}, "not a whole number"),
@@ -196,7 +200,7 @@ def test_cosim_node_steps_duplicates_and_refusals(ros_context, spinner) -> None:
     # the session goes on after refusals
     r = client.step(t + 1_000_000, {"activation": 0.2, "mtu_length_cmd": L}, 5.0)
     assert r.stamp_ns == t + 1_000_000
-    assert "cosim: starts=1 steps=21 duplicates=1 refused=5" in muscle.cosim.summary()
+    assert f"cosim: starts=1 steps=21 duplicates={dup0 + 1} refused=5" in muscle.cosim.summary()
 
 
 @pytest.mark.ros
@@ -268,7 +272,11 @@ def test_a_reply_that_never_comes_times_out_naming_the_muscle_node(ros_context,
     assert time.monotonic() - t0 < 5.0
     msg = str(info.value)
     assert "no reply from the muscle node /mute/mute_muscle within 0.6 s" in msg
-    assert "\n" not in msg and len(got) >= 3  # the request was re-sent meanwhile
+    assert "\n" not in msg
+    end = time.monotonic() + 10
+    while len(got) < 3 and time.monotonic() < end:  # the request was re-sent meanwhile
+        time.sleep(0.05)
+    assert len(got) >= 3
     # no node at all on the request topic: said so
     _, lonely = _client(ros_context, spinner, "/nobody")
     assert not lonely.wait_for_server(0.2)
@@ -379,3 +387,67 @@ def test_a_cosim_run_records_and_replays_bit_for_bit(ros_context, spinner, tmp_p
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "bit-identical" in p.stdout + p.stderr
+
+
+@pytest.mark.ros
+def test_a_fault_in_a_step_is_refused_and_stops_the_node(ros_context, spinner) -> None:
+    """A bug inside a step (here: the model raising) is answered as refused with the
+    error, logged, and handed to the node's main loop (tick_error) to end the process."""
+    from xbridge_ros.ros.cosim import CosimError
+
+    muscle = _muscle_node(ros_context, "/fault")
+    spinner.add(muscle)
+    _, client = _client(ros_context, spinner, "/fault")
+    assert client.wait_for_server(20.0)
+    client.start(0, 30.0)
+
+    def boom(*a, **k):
+        raise RuntimeError("boom")
+
+    muscle.run_tick = boom
+    with pytest.raises(CosimError, match="internal error: RuntimeError\\('boom'\\)"):
+        client.step(1_000_000, {"activation": 0.1}, 5.0)
+    assert isinstance(muscle.tick_error, RuntimeError)
+
+
+@pytest.mark.ros
+def test_a_reset_mid_run_ends_the_session(ros_context, spinner) -> None:
+    from std_srvs.srv import Trigger
+
+    from xbridge_ros.ros.cosim import CosimError
+
+    muscle = _muscle_node(ros_context, "/rst")
+    spinner.add(muscle)
+    node, client = _client(ros_context, spinner, "/rst")
+    assert client.wait_for_server(20.0)
+    client.start(0, 30.0)
+    client.step(1_000_000, {"activation": 0.3}, 5.0)
+    cli = node.create_client(Trigger, "muscle/reset")
+    assert cli.wait_for_service(timeout_sec=20.0)
+    fut = cli.call_async(Trigger.Request())
+    end = time.monotonic() + 20
+    while not fut.done() and time.monotonic() < end:
+        time.sleep(0.01)
+    assert fut.result().success
+    with pytest.raises(CosimError, match="no session"):
+        client.step(2_000_000, {"activation": 0.3}, 5.0)
+    client.start(0, 30.0)  # a new start begins a new session
+    assert client.step(1_000_000, {"activation": 0.3}, 5.0).stamp_ns == 1_000_000
+
+
+@pytest.mark.ros
+def test_a_second_start_runs_like_a_fresh_node(ros_context, spinner) -> None:
+    """Run after run on one muscle node: a new start resets every muscle, and the same
+    requests give the same replies bit for bit."""
+    muscle = _muscle_node(ros_context, "/again")
+    spinner.add(muscle)
+    _, client = _client(ros_context, spinner, "/again")
+    assert client.wait_for_server(20.0)
+    L = MUSCLE.rest_mtu_length_m
+    runs = []
+    for _ in range(2):
+        client.start(0, 60.0)
+        runs.append([client.step(k * 1_000_000, {"activation": 0.1 * k,
+                                                 "mtu_length_cmd": L * (1 - 0.002 * k)},
+                                 5.0).position for k in range(1, 8)])
+    assert runs[0] == runs[1]
