@@ -16,9 +16,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _tool(name: str) -> str:
+    """The lint tool's path; skip without it, but fail under scripts/test.sh
+    (``XBRIDGE_ROS_REQUIRE_ROS=1``: its set-up installs the test extra, so a missing tool
+    is a broken set-up, not a reason to pass)."""
     path = shutil.which(name, path=str(Path(sys.executable).parent)) or shutil.which(name)
     if path is None:
-        pytest.skip(f"{name} is not installed (pip install -e '.[test]')")
+        reason = f"{name} is not installed (pip install -e '.[test]')"
+        if os.environ.get("XBRIDGE_ROS_REQUIRE_ROS") == "1":
+            pytest.fail(reason, pytrace=False)
+        pytest.skip(reason)
     return path
 
 
