@@ -78,7 +78,7 @@ def test_sigint_at_each_import_after_the_entry_module_is_a_clean_exit(
 
 
 #: A traceback frame: file and source line.
-_FRAME = re.compile(r'File "([^"]+)", line \d+, in \S+\n(?:    (.*)\n)?')
+_FRAME = re.compile(r'File "([^"]+)", line (\d+), in \S+\n(?:    (.*)\n)?')
 #: The package's source files a SIGINT may interrupt (while a console script imports
 #: its entry function).
 _BEFORE_HANDLERS_FILES = ("__init__.py", "ros/__init__.py", "ros/entry_points.py")
@@ -88,13 +88,17 @@ def _beyond_the_entry_module(err: str, script: str) -> list[str]:
     """The frames of the tracebacks in ``err`` that show a KeyboardInterrupt raised after
     the entry module was imported: a package file but those of BEFORE_HANDLERS, or a line
     of the script other than its import of the entry function. (Frames of the
-    interpreter's start-up, ``site`` and the modules its ``.pth`` files import, are not.)"""
+    interpreter's start-up, ``site`` and the modules its ``.pth`` files import, are not;
+    nor is the script's "line 0": the signal came as the interpreter entered the module,
+    before its first line ran, seen on a busy machine.)"""
     import xbridge_ros
 
     package = str(Path(xbridge_ros.__file__).resolve().parent) + "/"
     bad = []
-    for path, line in _FRAME.findall(err):
+    for path, lineno, line in _FRAME.findall(err):
         if path == script:
+            if lineno == "0":
+                continue  # before the script's first line
             if not (line or "").startswith("from xbridge_ros.ros.entry_points import "):
                 bad.append(f"{path}: {line}")
         elif path.startswith(package) and path[len(package):] not in _BEFORE_HANDLERS_FILES:
@@ -107,10 +111,14 @@ def _dropped_by_the_interpreter(err: str) -> bool:
     prints and drops exceptions: in a callback (importlib's module-lock weakref callback
     during the start-up's imports: "Exception ignored in"), or while it checks whether the
     script's path is an import path entry (zipimport: "Failed checking if argv[0] is an
-    import path entry"). The process runs on; the SIGINT is lost before any code of ours."""
+    import path entry"), or while ``site`` runs a ``.pth`` file's import ("Error processing
+    line N of ...pth"). The process runs on; the SIGINT is lost before any code of ours."""
     return "KeyboardInterrupt" in err and (
         "Exception ignored in" in err
-        or "Failed checking if argv[0] is an import path entry" in err)
+        or "Failed checking if argv[0] is an import path entry" in err
+        # site.py prints and skips a .pth line whose import raised (the editable
+        # install's finder), and the start-up goes on
+        or "Error processing line" in err and ".pth" in err)
 
 
 def _communicate(p: subprocess.Popen, timeout: float) -> tuple[str, bool]:
