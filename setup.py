@@ -51,6 +51,8 @@ setup(
     license="Apache-2.0",
     python_requires=">=3.10",
     packages=find_packages(exclude=["tests", "tests.*"]),
+    # the benchmark's small derived data tables (docs/benchmark/DATA.md)
+    package_data={"xbridge_ros.benchmark": ["data/*.csv"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -59,7 +61,8 @@ setup(
         ("share/" + package_name + "/config/models",
          glob("config/models/*.xml") + glob("config/models/*.yaml")),
         ("share/" + package_name + "/config/fits", glob("config/fits/*.yaml")),
-        ("share/" + package_name + "/msg_defs/std_msgs/msg", glob("msg_defs/std_msgs/msg/*.msg")),
+        *((f"share/{package_name}/msg_defs/{pkg}/msg", glob(f"msg_defs/{pkg}/msg/*.msg"))
+          for pkg in ("std_msgs", "sensor_msgs", "builtin_interfaces", "diagnostic_msgs")),
     ],
     # Plain dependencies only: a `pip install .` never pulls ROS wheels over a
     # system ROS. The PyPI ROS 2 wheels are the explicit extra `ros`.
@@ -100,6 +103,8 @@ setup(
             "pytest>=7",
             "hypothesis>=6",
             "ruff>=0.5",
+            # lint-imports: the layer contract in .importlinter (tests/test_lint.py)
+            "import-linter>=2.18",
             "rosbags>=0.10",
             "opensim>=4.5",
             "colcon-core",

@@ -18,7 +18,6 @@ the file and the key.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -27,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..core.params import HalfSarcomereParams, ParameterError
-from .errors import FitError
+from .errors import FitError, number
 
 #: Parameter fields that cannot be fitted (strings, or the strain grid every batch shares).
 NOT_FITTABLE = ("rate_set", "passive_mode", "description", "x_min_nm", "x_max_nm", "dx_nm")
@@ -143,23 +142,6 @@ class FitSpec:
         return self.base.replace(**self.values(z))
 
 
-def number(where: str, value: Any, positive: bool = False) -> float:
-    """A spec value as a finite float (``positive``: also > 0); FitError naming ``where``."""
-    if isinstance(value, str):  # YAML 1.1 reads 5.0e15 (no sign) as a string
-        try:
-            value = float(value)
-        except ValueError:
-            pass
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise FitError(f"{where}: {value!r} is not a number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise FitError(f"{where}: {value!r} is not finite")
-    if positive and v <= 0:
-        raise FitError(f"{where}: {value!r} must be > 0")
-    return v
-
-
 def _mapping(where: str, value: Any) -> dict[str, Any]:
     if not isinstance(value, Mapping):
         raise FitError(f"{where}: expected a mapping, got {type(value).__name__}")
@@ -241,8 +223,10 @@ def _options(where: str, data: Any, cls: type) -> Any:
 
 
 def spec_from_dict(data: Any, source: str = "<dict>",
-                   base_dir: Path | None = None) -> FitSpec:
-    """Validate a spec mapping (as loaded from YAML); paths are relative to ``base_dir``."""
+                   base_dir: Path | None = None, *, allow_truncated: bool = False) -> FitSpec:
+    """Validate a spec mapping (as loaded from YAML); paths are relative to ``base_dir``.
+    ``allow_truncated``: accept recording targets without their MCAP footer (writer
+    killed), using their complete chunks (``xbridge fit --allow-truncated``)."""
     from .targets import parse_target
 
     where = source
@@ -276,7 +260,8 @@ def spec_from_dict(data: Any, source: str = "<dict>",
     traw = d.get("targets")
     if not isinstance(traw, list) or not traw:
         raise FitError(f"{where}: targets: give a list of at least one target")
-    targets = tuple(parse_target(f"{where}: targets[{i}]", t, base_dir or Path.cwd())
+    targets = tuple(parse_target(f"{where}: targets[{i}]", t, base_dir or Path.cwd(),
+                                 allow_truncated=allow_truncated)
                     for i, t in enumerate(traw))
     names = [t.name for t in targets]
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -321,10 +306,11 @@ def _dt_check(where: str, data: Any, dt: float, targets: tuple[Any, ...]) -> DtC
     return DtCheck(dt_s=fine, tolerance=tol, weight=w, targets=tuple(names))
 
 
-def load_spec(path: str | Path) -> FitSpec:
-    """Load and validate a YAML fit spec (relative paths in it are relative to the file)."""
+def load_spec(path: str | Path, *, allow_truncated: bool = False) -> FitSpec:
+    """Load and validate a YAML fit spec (relative paths in it are relative to the file;
+    ``allow_truncated`` as for :func:`spec_from_dict`)."""
     from ..core.yaml_files import load_yaml_mapping
 
     path = Path(path)
     data = load_yaml_mapping(path, "fit spec", FitError)
-    return spec_from_dict(data, str(path), path.parent)
+    return spec_from_dict(data, str(path), path.parent, allow_truncated=allow_truncated)
