@@ -10,7 +10,8 @@ nothing: when the spindles' block fails, the fibres' state is put back.
 
 Imported only with the numba backend. numba caches this module's compiled code on disk
 keyed on this file alone, and that code has the kernels it calls compiled in; so the
-digest of the sources it depends on (kernels.py, numerics.py, spindle.py) is frozen into
+digest of the sources it depends on (kernels.py, numerics.py and the module of the
+spindle's afferent function that kernels.py compiles in) is frozen into
 it too, and the cache is flushed when they changed (:func:`_flush_stale_cache`, as
 kernels.py does for its shared numbers).
 """
@@ -18,26 +19,30 @@ kernels.py does for its shared numbers).
 from __future__ import annotations
 
 import hashlib
+import sys
 from pathlib import Path
 
 import numpy as np
 from numba import njit, types
 
-from . import kernels, numerics, spindle
+from . import kernels, numerics
 from .kernels import run_held_cells, run_spindle_cells
 
 __all__ = ["SOURCE_DIGEST", "rigid_mtu_spindle_held"]
 
 
 def _source_digest() -> int:
-    """A digest of the sources whose compiled code this module's kernel contains."""
+    """A digest of the sources whose compiled code this module's kernel contains: the
+    kernels, the numbers they freeze, and the module of the afferent function they
+    compile in (wherever it lives)."""
+    afferents = sys.modules[kernels._afferent_rates_py.__module__]
     h = hashlib.sha256()
-    for mod in (kernels, numerics, spindle):
+    for mod in (kernels, numerics, afferents):
         h.update(Path(mod.__file__).read_bytes())
     return int(h.hexdigest()[:15], 16)
 
 
-#: the digest of kernels.py, numerics.py and spindle.py (see the module docstring)
+#: the digest of kernels.py, numerics.py and the afferents' module (module docstring)
 SOURCE_DIGEST = _source_digest()
 
 
