@@ -383,18 +383,25 @@ def _make_node_class():
                             del d[old]
                 ia = act.get("ia_rate", float("nan"))
                 slack = act.get("slack", 0.0) != 0.0
-                if not slack and math.isfinite(Lm) and abs(Lm - L) > 1e-9 * L:
-                    raise LoopError(f"step {k}: the muscle's MTU length {Lm!r} m is not the "
-                                    f"commanded MTU length {L!r} m (a stale command: the "
-                                    f"muscle ticked before it held mtu_length_cmd)")
-                t_ph = time.perf_counter()
-                loop.advance(F, ia)
-                self.physics_s += time.perf_counter() - t_ph
-                # the state at t_{k+1}, read now (the next commands() may move the floor)
-                pending = (t_ns, loop.rows[-1], loop.hopper.state())
+                pending = self._advance(k, t_ns, L, Lm, F, ia, slack, " (a stale command: "
+                                        "the muscle ticked before it held mtu_length_cmd)")
             if pending is not None:
                 self._publish_outputs(*pending)
             self.wall_s = time.perf_counter() - wall0
+
+        def _advance(self, k: int, t_ns: int, L: float, Lm: float, F: float, ia: float,
+                     slack: bool, stale_why: str = "") -> tuple:
+            """Step k's answer applied: the echoed MTU length checked (unless slack), the
+            body advanced with force F and Ia; returns the outputs to publish (the state at
+            t_{k+1}, read now: the next commands() may move the floor)."""
+            if not slack and math.isfinite(Lm) and abs(Lm - L) > 1e-9 * L:
+                raise LoopError(f"step {k}: the muscle's MTU length {Lm!r} m is not the "
+                                f"commanded MTU length {L!r} m{stale_why}")
+            loop = self.loop
+            t_ph = time.perf_counter()
+            loop.advance(F, ia)
+            self.physics_s += time.perf_counter() - t_ph
+            return (t_ns, loop.rows[-1], loop.hopper.state())
 
         def _loop_cosim(self) -> None:
             """The loop on the co-simulation step (docs/cosim.md): per step one request
@@ -452,13 +459,7 @@ def _make_node_class():
                 self.step_wait_s += time.perf_counter() - t_wait
                 Lm, F = r.position[0], r.effort[0]
                 ia, slack = r.position[i_ia], r.position[i_slack] != 0.0
-                if not slack and math.isfinite(Lm) and abs(Lm - L) > 1e-9 * L:
-                    raise LoopError(f"step {k}: the muscle's MTU length {Lm!r} m is not the "
-                                    f"commanded MTU length {L!r} m")
-                t_ph = time.perf_counter()
-                loop.advance(F, ia)
-                self.physics_s += time.perf_counter() - t_ph
-                pending = (t_ns, loop.rows[-1], loop.hopper.state())
+                pending = self._advance(k, t_ns, L, Lm, F, ia, slack)
             if pending is not None:
                 self._publish_outputs(*pending)
             self.wall_s = time.perf_counter() - wall0
