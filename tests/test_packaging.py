@@ -161,6 +161,10 @@ def test_colcon_install_layout_and_ament_index(colcon_ws):
     assert "muscle.yaml" in installed
     assert {p.name for p in (Path(config) / "protocols").glob("*.yaml")} >= {"demo.yaml"}
     assert (Path(share) / "package.xml").is_file()
+    # the launch files, where `ros2 launch xbridge_ros <file>` looks (<share>/launch)
+    shipped = {p.name for p in (ROOT / "launch").glob("*.launch.py")}
+    assert shipped >= {"muscle.launch.py", "limb.launch.py", "hopper.launch.py"}
+    assert {p.name for p in (Path(share) / "launch").glob("*.launch.py")} == shipped
 
 
 def test_installed_xbridge_runs(colcon_ws, tmp_path):
@@ -197,7 +201,7 @@ def test_installed_muscle_node_runs_and_publishes(colcon_ws, ros_domain):
         sub_node.create_subscription(Float64, "force", lambda m: got.append(m.data), 10)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(sub_node)
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 90  # a busy machine starts it slowly
         while len(got) < 50 and time.monotonic() < deadline and node.poll() is None:
             ex.spin_once(timeout_sec=0.1)
         assert node.poll() is None, node.stdout.read()

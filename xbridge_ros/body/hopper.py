@@ -78,24 +78,32 @@ class Hopper:
         model_path: MJCF file (default: the shipped hopper.xml).
         initial_height_m: torso height at the start, m (None: the MJCF's); the leg
             starts at q = 0 (MTU at its rest length), at rest.
+        share_model_of: another Hopper whose ``MjModel`` this one uses (its own
+            ``MjData``; nothing here writes to the model): the bodies of a batch
+            (:mod:`.batch`) share one. ``model_path`` is then ignored.
 
     The physics step is MuJoCo's ``mj_step`` with the MJCF's timestep; the loop
     (:mod:`xbridge_ros.body.loop`) runs ``physics_substeps`` of them per loop step.
     """
 
     def __init__(self, model_path: str | Path | None = None,
-                 initial_height_m: float | None = None) -> None:
+                 initial_height_m: float | None = None, share_model_of: Hopper | None = None
+                 ) -> None:
         import mujoco
 
         self._mj = mujoco
-        path = Path(model_path) if model_path is not None else default_model_path()
-        if not path.is_file():
-            raise BodyModelError(f"body model {path} does not exist")
-        try:
-            self.model = mujoco.MjModel.from_xml_path(str(path))
-        except Exception as exc:  # mujoco raises ValueError with the parser's message
-            msg = " ".join(str(exc).split())
-            raise BodyModelError(f"body model {path} is not valid MJCF: {msg}") from None
+        if share_model_of is not None:  # the same MjModel, an MjData of its own
+            path = share_model_of.path
+            self.model = share_model_of.model
+        else:
+            path = Path(model_path) if model_path is not None else default_model_path()
+            if not path.is_file():
+                raise BodyModelError(f"body model {path} does not exist")
+            try:
+                self.model = mujoco.MjModel.from_xml_path(str(path))
+            except Exception as exc:  # mujoco raises ValueError with the parser's message
+                msg = " ".join(str(exc).split())
+                raise BodyModelError(f"body model {path} is not valid MJCF: {msg}") from None
         self.path = path
         m = self.model
         kinds = {"joint": mujoco.mjtObj.mjOBJ_JOINT, "tendon": mujoco.mjtObj.mjOBJ_TENDON,
@@ -135,6 +143,9 @@ class Hopper:
             raise BodyModelError(f"body model {path}: geom 'floor' must sit on a mocap body "
                                  f"(<body mocap=\"true\">) so that its height can move")
         self.data = mujoco.MjData(m)
+        self._views: tuple | None = None
+        # step(forces=False) splits the first physics step (mj_step2 ... mj_step1): Euler
+        self._split = int(m.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_EULER)
         self._initial_height_m = initial_height_m
         self._force = np.zeros(6)
         self.reset()
@@ -178,13 +189,19 @@ class Hopper:
         self._mj.mj_forward(self.model, self.data)
 
     # ------------------------------------------------------------------ state
-    def reset(self) -> None:
-        """Back to the initial state: at rest, leg at q = 0, floor at its MJCF height."""
+    def reset(self, initial_height_m: float | None = None) -> None:
+        """Back to the initial state: at rest, leg at q = 0, floor at its MJCF height.
+
+        ``initial_height_m`` (m): the torso height for this reset only (None: the one
+        given at construction)."""
         mj = self._mj
         mj.mj_resetData(self.model, self.data)
-        if self._initial_height_m is not None:
+        z = self._initial_height_m if initial_height_m is None else initial_height_m
+        if z is not None:
+            if not math.isfinite(z):
+                raise ParameterError(f"initial height {z!r} m must be finite")
             z0 = float(self.model.body_pos[self._torso, 2])
-            self.data.qpos[self._qz] = float(self._initial_height_m) - z0
+            self.data.qpos[self._qz] = float(z) - z0
         self.data.ctrl[:] = 0.0
         mj.mj_forward(self.model, self.data)
 
@@ -211,18 +228,84 @@ class Hopper:
                          mtu_length_m=self.mtu_length_m,
                          mtu_velocity_m_per_s=self.mtu_velocity_m_per_s)
 
-    def step(self, muscle_force_N: float, n_substeps: int = 1) -> None:
+    def readings(self, ground_force: bool = True) -> tuple:
+        """The fields of :meth:`state` as a plain tuple, in its order (the same numbers,
+        without building the dataclass; for the batched loop, :mod:`.batch`).
+
+        ``ground_force=False`` skips the contact-force evaluation (``mj_contactForce``)
+        and gives ``ground_force_N`` as NaN; everything else is unchanged.
+        """
+        v = self._views
+        if v is None:
+            v = self._views = self._make_views()
+        mocap_pos, geom_xpos, xpos, qpos, qvel, ten_length, ten_velocity = v
+        d = self.data
+        ground = float(mocap_pos[self._mocap, 2])
+        foot_z = float(geom_xpos[self._foot_geom, 2])
+        fn = 0.0 if ground_force else math.nan
+        contact = False
+        ncon = d.ncon
+        if ncon:
+            con = d.contact
+            g1, g2 = con.geom1.tolist(), con.geom2.tolist()
+            foot, floor = self._foot_geom, self._floor_geom
+            for i in range(ncon):
+                a, b = g1[i], g2[i]
+                if (a == foot and b == floor) or (a == floor and b == foot):
+                    contact = True
+                    if ground_force:
+                        self._mj.mj_contactForce(self.model, d, i, self._force)
+                        fn += float(self._force[0])
+        mtu = self._ids["mtu"]
+        return (float(d.time), float(xpos[self._torso, 2]), float(qvel[self._vz]),
+                float(qpos[self._ql]), float(qvel[self._vl]),
+                foot_z - self._foot_radius - ground, contact, fn, ground,
+                self.mtu_rest_length_m + float(ten_length[mtu]), float(ten_velocity[mtu]))
+
+    def _make_views(self) -> tuple:
+        """The MjData arrays readings() reads (views: MuJoCo keeps their memory)."""
+        d = self.data
+        self._foot_radius = float(self.model.geom_size[self._foot_geom, 0])
+        return (d.mocap_pos, d.geom_xpos, d.xpos, d.qpos, d.qvel, d.ten_length,
+                d.ten_velocity)
+
+    def step(self, muscle_force_N: float, n_substeps: int = 1, forces: bool = True) -> None:
         """Apply the muscle tension (N) and advance ``n_substeps`` physics steps.
 
         Afterwards the derived quantities (positions of bodies, tendon length, contacts)
         are recomputed for the new state (``mj_forward``): ``mj_step`` leaves those of the
-        state it started from.
+        state it started from. ``forces=False`` computes only the position and velocity
+        stages of the new state (positions, tendon length and velocity, contacts; not the
+        accelerations and contact forces: :meth:`state`'s ``ground_force_N`` is then not
+        the new state's; :meth:`readings` without the ground force), and reuses them for the
+        next step: the first physics step is ``mj_step2`` (the stages ``mj_step1`` left, or
+        ``mj_forward`` after a reset or a floor move), then ``mj_step`` for the others,
+        then ``mj_step1`` for the new state. The motion is the same bit for bit
+        (``mj_forward`` changes none of the state, and with the Euler integrator
+        ``mj_step1`` + ``mj_step2`` is ``mj_step``; tests/test_batch_hopper.py). With
+        another integrator than Euler: ``mj_step``, then the two stages.
         """
         F = float(muscle_force_N)
         if not math.isfinite(F):
             raise ParameterError(f"muscle force {muscle_force_N!r} N is not finite")
-        self.data.ctrl[self._ids["muscle"]] = -F
+        m, d, mj = self.model, self.data, self._mj
+        d.ctrl[self._ids["muscle"]] = -F
         n = int(n_substeps)
-        if n > 0:  # mj_step repeated n times in C (nstep), as n calls
-            self._mj.mj_step(self.model, self.data, n)
-        self._mj.mj_forward(self.model, self.data)
+        if forces:
+            if n > 0:  # mj_step repeated n times in C (nstep), as n calls
+                mj.mj_step(m, d, n)
+            mj.mj_forward(m, d)
+        elif n > 0 and self._split:
+            # the first step's position and velocity stages are those every method here
+            # leaves computed for the present state (mj_forward, or mj_step1 below): its
+            # second half (mj_step2) completes it as mj_step would (Euler: mj_step1 +
+            # mj_step2 is mj_step); mj_step1 then computes the new state's stages
+            mj.mj_step2(m, d)
+            if n > 1:
+                mj.mj_step(m, d, n - 1)
+            mj.mj_step1(m, d)
+        else:
+            if n > 0:
+                mj.mj_step(m, d, n)
+            mj.mj_fwdPosition(m, d)
+            mj.mj_fwdVelocity(m, d)

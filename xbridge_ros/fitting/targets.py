@@ -69,8 +69,8 @@ import numpy as np
 
 from ..core.hill import HillMuscle
 from ..core.params import HalfSarcomereParams
-from .errors import FitError
-from .spec import number
+from ..experiments.steady_state import ramp_durations_s, steady_ramp_inputs
+from .errors import FitError, number
 
 #: Fewest data points a target may have.
 MIN_POINTS = 3
@@ -169,29 +169,16 @@ class ForceVelocityTarget(Target):
     read_length_nm: float = 0.0
 
     def ramp_durations_s(self, base: HalfSarcomereParams) -> np.ndarray:
-        v = np.abs(self.x) * base.optimal_length_nm
-        with np.errstate(divide="ignore"):
-            t = np.where(v > 0, self.ramp_nm / np.where(v > 0, v, 1.0), self.max_ramp_s)
-        return np.clip(t, self.min_ramp_s, self.max_ramp_s)
+        return ramp_durations_s(self.x, base.optimal_length_nm, self.ramp_nm,
+                                self.max_ramp_s, self.min_ramp_s)
 
     def protocol(self, dt_s: float, base: HalfSarcomereParams) -> Protocol:
-        L0 = base.optimal_length_nm
-        Lr = self.read_length_nm or L0
-        ramps = np.maximum(1, np.round(self.ramp_durations_s(base) / dt_s).astype(int))
-        n_settle = max(1, int(round(self.settle_s / dt_s)))
-        T = n_settle + int(ramps.max())
-        vel = np.append(self.x * L0, 0.0)  # nm/s, + = shortening; last: reference cell
-        ramps = np.append(ramps, 1)
-        cmd = np.empty((T, vel.size))
-        k = np.arange(T)[:, None]
-        # the command reaches Lr on the last step; before the ramp it holds the start
-        steps_to_end = (T - 1) - k  # 0 on the last step
-        start = Lr + vel * ramps * dt_s
-        cmd[:] = np.where(steps_to_end >= ramps, start, Lr + vel * steps_to_end * dt_s)
+        fa, cmd = steady_ramp_inputs(self.x, dt_s, base.optimal_length_nm, self.f_act,
+                                     self.settle_s, self.ramp_nm, self.max_ramp_s,
+                                     self.min_ramp_s, self.read_length_nm)
         if np.any(cmd <= 0):
             raise FitError(f"target {self.name!r}: a ramp would need a length <= 0 nm; "
                            "shorten ramp_nm or max_ramp_s")
-        fa = np.full((T, vel.size), self.f_act)
         return Protocol(fa, cmd, cmd[0].copy())
 
     def model_values(self, force: np.ndarray) -> np.ndarray:
@@ -274,7 +261,8 @@ def _check_data(where: str, x: np.ndarray, y: np.ndarray) -> None:
 _COMMON = ("kind", "name", "weight", "scale")
 
 
-def parse_target(where: str, data: Any, base_dir: Path) -> Target:
+def parse_target(where: str, data: Any, base_dir: Path, *,
+                 allow_truncated: bool = False) -> Target:
     """One entry of ``targets:`` (see the module docstring)."""
     if not isinstance(data, dict):
         raise FitError(f"{where}: expected a mapping")
@@ -291,7 +279,7 @@ def parse_target(where: str, data: Any, base_dir: Path) -> Target:
         return _parse_curve(where, kind, name, weight, data)
     if kind == "benchmark":
         return _parse_benchmark(where, name, weight, data)
-    return _parse_series(where, kind, name, weight, data, base_dir)
+    return _parse_series(where, kind, name, weight, data, base_dir, allow_truncated)
 
 
 def _allowed(where: str, data: dict, extra: tuple[str, ...]) -> None:
@@ -413,7 +401,7 @@ def read_timeseries_csv(path: Path, where: str) -> dict[str, np.ndarray]:
 
 
 def _parse_series(where: str, kind: str, name: str, weight: float, d: dict,
-                  base_dir: Path) -> Target:
+                  base_dir: Path, allow_truncated: bool = False) -> Target:
     key = "csv" if kind == "timeseries" else "mcap"
     _allowed(where, d, (key,))
     if not isinstance(d.get(key), str):
@@ -441,7 +429,7 @@ def _parse_series(where: str, kind: str, name: str, weight: float, d: dict,
                             scale=_scale(where, d, F), x_label="time (s)",
                             y_label="stress (N m^-2)", step_f_act=fa, step_cmd_nm=cmd,
                             sample_dt_s=float(np.mean(h)), options=opts)
-    return _parse_recording(where, name, weight, d, path)
+    return _parse_recording(where, name, weight, d, path, allow_truncated)
 
 
 def _scale(where: str, d: dict, F: np.ndarray) -> float:
@@ -459,13 +447,14 @@ def _at_rest(info: Any) -> bool:
     return bool(np.all(n == 0)) and info.start_steps_since_reset == 0
 
 
-def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path) -> Target:
+def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path,
+                     allow_truncated: bool = False) -> Target:
     from ..recording import RecordingError
     from ..replay import ReplayError, applied_array, load_run
     from ..runtime.modes import is_plain_length_mode
 
     try:
-        rec, info = load_run(path, need_outputs=True)
+        rec, info = load_run(path, need_outputs=True, allow_truncated=allow_truncated)
         t_ns, applied = applied_array(rec, info)
     except (RecordingError, ReplayError) as exc:
         raise FitError(f"{where}: {exc}") from None
@@ -482,6 +471,8 @@ def _parse_recording(where: str, name: str, weight: float, d: dict, path: Path) 
         raise FitError(f"{where}: {path} resets the model mid-recording; fit one run "
                        "without resets")
     msgs = rec.messages[info.output_topics["force"]]
+    if rec.truncated and len(msgs) == len(applied) - 1:  # the cut fell inside the last tick
+        t_ns, applied = t_ns[:-1], applied[:-1]
     if len(msgs) != len(applied):
         raise FitError(f"{where}: {path}: {len(msgs)} force messages for "
                        f"{len(applied)} applied ticks")
