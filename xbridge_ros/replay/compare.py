@@ -16,7 +16,7 @@ import numpy as np
 from ..recording import Recording
 from ..runtime.modes import BASE_OUTPUTS
 from .load import ReplayError, RunInfo, _base_key
-from .resimulate import ReplayResult, _muscle_areas
+from .resimulate import ReplayResult, _areas
 
 #: Outputs compared by :func:`verify` in every mode (plus the mode's others in the recording).
 VERIFIED_OUTPUTS = BASE_OUTPUTS
@@ -37,6 +37,17 @@ class Deviation:
     """Range (max - min) of the recorded output over the compared ticks, its unit; NaN
     for a flag (slack). Cross-platform tolerances are relative to it
     (:mod:`xbridge_ros.replay.verdict`)."""
+
+
+def _muscle_areas(info: RunInfo, result: ReplayResult, idx: dict[str, int],
+                  prefix: str) -> np.ndarray:
+    """The cross-section area per tick, m^2, of the muscle of output prefix ``prefix``
+    (``""``: the only one; ``<name>/``: its ``<name>.cross_section_area_m2`` field);
+    ``idx``: the applied fields' columns."""
+    field = f"{prefix[:-1]}.cross_section_area_m2"
+    if prefix and field in idx:
+        return result.applied[:, idx[field]]
+    return _areas(info, result.applied, idx)
 
 
 def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[Deviation], str]:
@@ -60,7 +71,8 @@ def verify(rec: Recording, info: RunInfo, result: ReplayResult) -> tuple[list[De
 
         muscles = ([(f"{m.name}/", m.driver_config) for m in info.muscles] if info.muscles
                    else [("", info.driver_config)])
-        areas = {prefix: _muscle_areas(info, result, prefix) for prefix, _ in muscles}
+        idx = {f: i for i, f in enumerate(result.fields)}
+        areas = {prefix: _muscle_areas(info, result, idx, prefix) for prefix, _ in muscles}
         series += [(s.key, s.topic, s.messages, s.sim, s.is_bool) for s in state_series(
             rec.messages, info.state_topics, muscles, result.outputs, areas)]
     for key, topic, msgs, sim_all, is_bool in series:

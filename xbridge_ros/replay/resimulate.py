@@ -97,16 +97,6 @@ def _areas(info: RunInfo, applied: np.ndarray, idx: dict[str, int]) -> np.ndarra
     return np.full(len(applied), float(info.metadata.get("cross_section_area_m2", 0)))
 
 
-def _muscle_areas(info: RunInfo, result: ReplayResult, prefix: str) -> np.ndarray:
-    """The cross-section area per tick, m^2, of the muscle of output prefix ``prefix``
-    (``""``: the only one; ``<name>/``: its ``<name>.cross_section_area_m2`` field)."""
-    idx = {f: i for i, f in enumerate(result.fields)}
-    field = f"{prefix[:-1]}.cross_section_area_m2"
-    if prefix and field in idx:
-        return result.applied[:, idx[field]]
-    return _areas(info, result.applied, idx)
-
-
 def resimulate(info: RunInfo, t_ns: np.ndarray, applied: np.ndarray,
                backend: str | None = None) -> ReplayResult:
     """Run the recorded muscle's loop over the applied records (see the module docstring).
